@@ -3,7 +3,10 @@
 The F/T sensor is bolted to the flange; its tool face (frame S, same orientation as F, z
 pointing away from the arm) is ``sensor.height_m`` along F's z. The robot base B hangs
 ``robot.mount_length_m`` further on, turned over so that B's z points back at the sensor
-(up, when the flange points down): R_F_B = Rx(pi).
+(up, when the flange points down): R_F_B = Ry(pi), so that B is level (R_W_B = I) when the
+flange points down at home. :data:`R_F_S` and :data:`R_F_B` are the one source of these
+rotations: the controller's :class:`Mount` and the MuJoCo models (app.model.mjcf.sensor) are
+both built from them.
 """
 
 from __future__ import annotations
@@ -14,6 +17,13 @@ import numpy as np
 
 from app.config import Config
 from app.maths.se3 import SE3
+
+R_F_S = np.eye(3)
+"""Orientation of the sensor tool face S on the flange F (bolted on, same axes)."""
+R_F_B = np.diag([-1.0, 1.0, -1.0])
+"""Orientation of the robot base B on the flange F: Ry(pi), half a turn about y (exact)."""
+R_F_S.setflags(write=False)
+R_F_B.setflags(write=False)
 
 
 class MountPoses(NamedTuple):
@@ -44,8 +54,8 @@ def mount_from_config(cfg: Config) -> Mount:
     """Flange-to-sensor and flange-to-base transforms for this configuration."""
     h_s = cfg.sensor.height_m
     return Mount(
-        T_F_S=SE3(np.eye(3), np.array([0.0, 0.0, h_s])),
-        T_F_B=SE3(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, h_s + cfg.robot.mount_length_m])),
+        T_F_S=SE3(R_F_S.copy(), np.array([0.0, 0.0, h_s])),
+        T_F_B=SE3(R_F_B.copy(), np.array([0.0, 0.0, h_s + cfg.robot.mount_length_m])),
     )
 
 

@@ -2,7 +2,8 @@
 
 Body ``ft_sensor`` (a gravity-compensated cylinder, ``sensor.height_m`` along F's z) is bolted
 to the flange: its frame is the flange site's. The payload's base B hangs
-``robot.mount_length_m`` beyond the tool face, turned half a turn about y (z_B = -z_S).
+``robot.mount_length_m`` beyond the tool face, turned as :data:`app.model.mount.R_F_B` says
+(the controller's mount is built from the same constants).
 Site ``ft_site`` is the tool face (frame S) on the payload side, so MuJoCo's ``force`` /
 ``torque`` sensors ``ft_force`` / ``ft_torque`` read the sensor's action on the payload
 about S, in S.
@@ -14,16 +15,22 @@ import mujoco
 import numpy as np
 
 from app.config import Config
-from app.maths.rotations import matrix_to_quat, rot_y
+from app.maths.rotations import matrix_to_quat
 from app.model import astro
 from app.model.mjcf.common import GEOM, add_marker, add_shape, set_inertial
+from app.model.mount import R_F_B, R_F_S
 
 SENSOR_RGBA = (0.75, 0.75, 0.78, 1.0)
 
 
 def quat_S_B() -> np.ndarray:
-    """Orientation of the robot base B in the sensor frame S: R_y(pi)."""
-    return matrix_to_quat(rot_y(np.pi))
+    """Orientation of the robot base B in the sensor frame S (w, x, y, z)."""
+    return matrix_to_quat(R_F_S.T @ R_F_B)
+
+
+def quat_B_S() -> np.ndarray:
+    """Orientation of the sensor frame S in the robot base B (w, x, y, z)."""
+    return matrix_to_quat(R_F_B.T @ R_F_S)
 
 
 def add_sensor_body(flange: mujoco.MjsSite, cfg: Config) -> mujoco.MjsBody:
@@ -47,7 +54,7 @@ def base_pos_S(cfg: Config) -> np.ndarray:
 def add_wrench_sensors(spec: mujoco.MjSpec, base: mujoco.MjsBody, cfg: Config) -> None:
     """Site ``ft_site`` (frame S, in B's body) and the sensors ``ft_force``, ``ft_torque``."""
     tool_face_B = np.array([0.0, 0.0, cfg.robot.mount_length_m])
-    add_marker(base, "ft_site", tool_face_B, quat_S_B(), 0.005)  # R_B_S = R_S_B^T = R_y(pi)
+    add_marker(base, "ft_site", tool_face_B, quat_B_S(), 0.005)
     kinds = mujoco.mjtSensor
     for name, kind in (("ft_force", kinds.mjSENS_FORCE), ("ft_torque", kinds.mjSENS_TORQUE)):
         spec.add_sensor(
