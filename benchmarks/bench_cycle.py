@@ -7,12 +7,27 @@ Run from the repository root:
 Prints µs per call of each part of one 1 kHz cycle (plant, ground truth, the controller's
 stages: input wrench, admittance input with the passivity observer, admittance step,
 tracking and IK; safety, recording), the whole cycle with and without the reference world,
-and their ratios to one bare ``mj_step`` measured in the same run.
+and their ratios to one bare ``mj_step`` measured in the same run. Its last lines are the
+figures of issue 12, each a ratio or a rate measured in this run:
+
+- ``cycle_ratio``: one whole cycle (``Session.step``, testbed only: no reference world,
+  no log, no history) / the ``physics_substeps`` bare ``mj_step`` calls it contains;
+- ``cycle_ratio_full``: the same with the reference world and the MCAP log;
+- ``log_bytes_per_s``: bytes on disk per simulated second of a log of every cycle at the
+  full rate (recorded cycles of a landing replayed into the recorder's public API);
+- ``recorder_cpu_us_per_cycle``: CPU of this process and its children spent recording
+  those cycles, minus the same recorder opened and closed with no cycle, per cycle;
+- ``headless_rtf``: simulated s / wall s of the run loop of ``mgemu run astro_landing``
+  (with its log), first cycle to last;
+- ``rollout_landings_per_s``: 3 s reference-world landings per wall second, batched
+  through :func:`app.sim.rollout.roll_landings` on two MuJoCo threads.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import tempfile
 import time
 from collections.abc import Callable
@@ -25,7 +40,15 @@ from app import config
 from app.control.virtual_body import ArmMeasurement
 from app.control.wrench import contact_wrench_B_W
 from app.engine.session import Session
+from app.experiments.runner import run_experiment
 from app.recording import ProcessRecorder
+from app.sim.landing_world import LandingCase, LandingWorld
+from app.sim.rollout import roll_landings
+from app.types.telemetry import CycleRecord
+
+ROLLOUT_CASES = 16
+ROLLOUT_WINDOW_S = 3.0
+"""Reference-world landings of the rollout figure, and the time each may take [s]."""
 
 
 def per_call_us(fn: Callable[[], object], n: int, repeats: int = 5) -> float:
@@ -39,13 +62,83 @@ def per_call_us(fn: Callable[[], object], n: int, repeats: int = 5) -> float:
     return best * 1e6
 
 
-def emulating_session(cfg: config.Config, recorder: ProcessRecorder | None) -> Session:
+def emulating_session(
+    cfg: config.Config, recorder: ProcessRecorder | None, keep_history: bool = True
+) -> Session:
     """A session stepped past settling and launch, in free flight."""
-    s = Session(cfg, recorder=recorder)
+    s = Session(cfg, recorder=recorder, keep_history=keep_history)
     s.start()
     while s.t_s < 0.05:
         s.step()
     return s
+
+
+def _cpu_s() -> float:
+    """CPU time of this process and of its children that have ended [s]."""
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+
+
+def landing_records(cfg: config.Config, n: int) -> list[CycleRecord]:
+    """n consecutive cycle records of a landing (free flight, contact, rebound)."""
+    s = Session(cfg, keep_history=False)
+    s.start()
+    while s.t_s < 0.5:  # into the approach: the touch-down follows within n cycles
+        s.step()
+    recs = [s.step() for _ in range(n)]
+    s.rig.close()
+    return recs
+
+
+def recorder_cost(cfg: config.Config, recs: list[CycleRecord], tmp: Path) -> tuple[float, float]:
+    """(log bytes per simulated second, recorder CPU per cycle [µs]) of writing recs.
+
+    The recorder's fixed cost (process start, file header and index) is measured with an
+    empty log in the same run and taken off, so the figure is the per-cycle cost.
+    """
+    meta = {"experiment": cfg.experiment.name}
+    cpu_s, size = [], []
+    for k, records in enumerate(([], recs)):
+        path = tmp / f"log{k}.mcap"
+        c0 = _cpu_s()
+        rec = ProcessRecorder(path, config.to_yaml(cfg), meta, t0_s=-10.0)
+        for r in records:
+            rec.write_cycle(r)
+        state = rec.finish()
+        assert state.complete, state.reason
+        cpu_s.append(_cpu_s() - c0)
+        size.append(os.path.getsize(path))
+    span_s = recs[-1].t_s - recs[0].t_s + cfg.loop.dt
+    return (size[1] - size[0]) / span_s, 1e6 * (cpu_s[1] - cpu_s[0]) / len(recs)
+
+
+def headless_rtf(tmp: Path) -> float:
+    """Simulated s / wall s of the run loop of ``mgemu run astro_landing`` (with its log)."""
+    cfg = config.load("astro_landing", values={"loop.pacing": "free"})
+    result = run_experiment(cfg, tmp / "run.mcap")
+    return result.simulated_s / result.loop_wall_s
+
+
+def rollout_rate() -> tuple[float, float]:
+    """(reference-world landings per wall second, mean simulated s per landing), batched."""
+    cfg = config.load("astro_landing")
+    world = LandingWorld(cfg)
+    g = cfg.controller.gravity.g_m_s2
+    rng = np.random.default_rng(0)
+    cases = [
+        LandingCase(float(v), 0.0, 0.0, float(p), 0.0, 0.0, 0.6, g)
+        for v, p in zip(
+            rng.uniform(0.05, 0.25, ROLLOUT_CASES),
+            rng.uniform(0.0, 15.0, ROLLOUT_CASES),
+            strict=True,
+        )
+    ]
+    roll_landings(world, cases[:2], threads=2, window_s=0.1)  # warm up (thread pool, caches)
+    w0 = time.perf_counter()
+    out = roll_landings(world, cases, threads=2, window_s=ROLLOUT_WINDOW_S)
+    wall = time.perf_counter() - w0
+    sim_s = float(out.case_steps.mean()) * world.model.opt.timestep
+    return len(cases) / wall, sim_s
 
 
 def main() -> None:
@@ -110,13 +203,20 @@ def main() -> None:
         parts["recording: write_cycle (enqueue)"] = per_call_us(
             lambda: recorder.write_cycle(last), n
         )
+        recorder.close()
+        s_rec.rig.close()
+        recorder = ProcessRecorder(rec_path, config.to_yaml(cfg), {}, t0_s=-10.0)
+        s_rec = emulating_session(cfg, recorder, keep_history=False)
         whole_ref = per_call_us(s_rec.step, n // 3, repeats=3)
         recorder.close()
         s_rec.rig.close()
+        log_rate, rec_cpu = recorder_cost(cfg, landing_records(cfg, n), Path(tmp))
+        rtf = headless_rtf(Path(tmp))
 
     cfg_noref = config.load("astro_landing", ["loop.pacing=free", "experiment.reference=false"])
-    s_noref = emulating_session(cfg_noref, None)
+    s_noref = emulating_session(cfg_noref, None, keep_history=False)
     whole = per_call_us(s_noref.step, n // 3, repeats=3)
+    landings_per_s, landing_s = rollout_rate()
 
     print(f"bare mj_step of the testbed model: {bare:8.1f} µs   (baseline)")
     for name, us in parts.items():
@@ -134,6 +234,16 @@ def main() -> None:
         f"(one control cycle = {substeps} physics steps; vs {substeps} bare steps: "
         f"{whole / (substeps * bare):.2f} x)"
     )
+    print(
+        f"batched landings: {ROLLOUT_CASES} cases, {landing_s:.2f} s simulated each on "
+        f"average (window {ROLLOUT_WINDOW_S:g} s), load average {os.getloadavg()[0]:.2f}"
+    )
+    print(f"cycle_ratio={whole / (substeps * bare):.2f}")
+    print(f"cycle_ratio_full={whole_ref / (substeps * bare):.2f}")
+    print(f"log_bytes_per_s={log_rate:.0f}")
+    print(f"recorder_cpu_us_per_cycle={rec_cpu:.1f}")
+    print(f"headless_rtf={rtf:.2f}")
+    print(f"rollout_landings_per_s={landings_per_s:.1f}")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,8 @@ summary of the emulated run beside the true-microgravity reference run.
 from __future__ import annotations
 
 import logging
+import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +45,10 @@ class RunResult:
     history: History
     events: tuple[Event, ...] = ()
     """The session's events (safety transitions with their reasons among them)."""
+    simulated_s: float = math.nan
+    """Sample time the run loop covered, first cycle to last [s]."""
+    loop_wall_s: float = math.nan
+    """Wall time of the run loop, first cycle to last [s] (benchmarks/bench_cycle.py)."""
 
 
 @dataclass(frozen=True)
@@ -157,6 +163,8 @@ def run_experiment(
         # Hardware runs in real time; a simulation runs as fast as it can.
         loop = None if session.rig.simulated else RateLoop(cfg.loop.dt)
         i = 0
+        t_first = session.t_s
+        wall0 = time.perf_counter()
         while not session.done:
             session.step()
             if loop is not None:
@@ -164,6 +172,8 @@ def run_experiment(
             i += 1
             if progress is not None and i % 100 == 0:
                 progress(min((session.t_s - session.schedule.t_begin) / total, 1.0))
+        loop_wall_s = time.perf_counter() - wall0
+        simulated_s = session.t_s - t_first
         session.finish()
     finally:
         session.rig.close()
@@ -172,7 +182,12 @@ def run_experiment(
     if progress is not None:
         progress(1.0)
     return RunResult(
-        _with_log(summarize(session), log_state), out, session.history, tuple(session.events)
+        _with_log(summarize(session), log_state),
+        out,
+        session.history,
+        tuple(session.events),
+        simulated_s,
+        loop_wall_s,
     )
 
 
