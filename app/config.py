@@ -134,6 +134,27 @@ class ServoConfig(_Model):
         list[Annotated[float, Field(ge=1e-4, le=100.0)]], Field(min_length=7, max_length=7)
     ] = [2.0, 2.0, 1.0, 1.0, 0.3, 0.3, 0.1]
     """Reflected rotor inertia per joint [kg m^2] (assumption: harmonic drives, ratio ~100)."""
+    velocity_time_constant_s: Annotated[float, Field(ge=0.0, le=0.1)] = 0.003
+    """First-order lag of the drive's velocity-command path [s]: the commanded joint
+    velocity reaches the joint's PI loop (bandwidth_hz) through 1 / (tau s + 1); 0: none
+    (assumption: a ~50 Hz command filter). The state estimator's process model uses it."""
+
+
+class EncoderConfig(_Model):
+    enabled: bool = True
+    """Simulated arm reports encoder angles and a differenced, filtered, noisy velocity
+    (app.sim.arm_interface); False: the plant's exact joint angles and velocities."""
+    resolution_rad: Annotated[float, Field(ge=0.0, le=0.01)] = 6.0e-6
+    """Joint angle quantization [rad] (assumption: 2^20 counts/rev at the joint, 2 pi / 2^20;
+    0: none). The state estimator's measurement noise is resolution^2 / 12."""
+    velocity_filter_hz: Annotated[float, Field(ge=1.0, le=5000.0)] = 100.0
+    """Cut-off of the first-order low-pass on the differenced angles that gives the
+    reported joint velocity [Hz] (assumption)."""
+    velocity_noise_rad_s: Annotated[float, Field(ge=0.0, le=1.0)] = 1.0e-4
+    """Standard deviation of Gaussian noise on the reported joint velocity [rad/s]
+    (assumption)."""
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    """Seed of the velocity-noise generator (runs are repeatable)."""
 
 
 class WorkspaceConfig(_Model):
@@ -156,10 +177,10 @@ class IKConfig(_Model):
     position_gain_1_s: Annotated[float, Field(ge=0.0, le=200.0)] = 20.0
     """Gain pulling the measured end tip onto the virtual pose [1/s]."""
     velocity_lead_s: Annotated[float, Field(ge=0.0, le=0.05)] | None = None
-    """Feed-forward lead: the arm is commanded v + lead * dv/dt of the virtual body, to
-    make up for the loop's delay [s]. None: the delay nothing else compensates, i.e.
-    sensor.delay_s + controller.command_latency_s (at most 10 ms) with
-    controller.delay_compensation off, 0 with a delay compensator on (it owns the delay)."""
+    """Feed-forward lead of controller.delay_compensation.mode 'lead': the arm is commanded
+    v + lead * dv/dt of the virtual body, to make up for the loop's delay [s]. None:
+    sensor.delay_s + controller.command_latency_s (at most 10 ms). Other modes have no lead
+    (a value > 0 with them is refused)."""
     limit_margin_deg: Annotated[float, Field(ge=0.0, le=30.0)] = 5.0
     """Joint-limit zone where velocity toward the limit is scaled down [deg]."""
 
@@ -208,6 +229,7 @@ class ArmConfig(_Model):
     ] = [0.0, 30.0, 0.0, 60.0, 0.0, 90.0, 0.0]
     """Start posture [deg]: flange pointing down in front of the base."""
     servo: ServoConfig = ServoConfig()
+    encoders: EncoderConfig = EncoderConfig()
     workspace: WorkspaceConfig = WorkspaceConfig()
     ik: IKConfig = IKConfig()
 
@@ -410,12 +432,14 @@ class CompensationConfig(_Model):
 
 
 class DelayCompensationConfig(_Model):
-    mode: Literal["off", "predictor", "passivity"] = "off"
-    """'predictor': the contact force moved over the sensor delay by an estimated contact
-    stiffness, payload inertia split off with the measured tip acceleration
-    (app.control.delay_compensation; restores the restitution). 'passivity': time-domain
-    passivity observer + controller (Ryu & Hannaford) that dissipates the energy loop delay
-    injects (over-compensates on compliant limbs)."""
+    mode: Literal["off", "lead", "predictor", "passivity"] = "lead"
+    """'off': nothing compensates the loop delay (no arm lead either). 'lead': the arm is
+    commanded the virtual velocity plus arm.ik.velocity_lead_s times its acceleration.
+    'predictor': the contact force moved over the sensor delay by an estimated contact
+    stiffness, payload inertia split off with the tip acceleration smoothed from the
+    encoder angles (app.control.delay_compensation, app.control.joint_estimator).
+    'passivity': time-domain passivity observer + controller (Ryu & Hannaford) that
+    dissipates the energy loop delay injects (over-compensates on compliant limbs)."""
     threshold_J: Annotated[float, Field(ge=0.0, le=1e3)] = 0.0
     """Energy surplus tolerated before the passivity damper acts [J]."""
     delay_s: Annotated[float, Field(ge=0.0, le=0.1)] | None = None
@@ -599,6 +623,18 @@ class Config(_Model):
                     "the reference world cannot be built; change them or set "
                     "experiment.reference: false"
                 )
+        return self
+
+    @model_validator(mode="after")
+    def _lead_only_in_lead_mode(self) -> Config:
+        """'off' is off: an arm lead is the 'lead' mode, never a side effect of another."""
+        lead, mode = self.arm.ik.velocity_lead_s, self.controller.delay_compensation.mode
+        if lead is not None and lead > 0.0 and mode != "lead":
+            raise ValueError(
+                f"arm.ik.velocity_lead_s: must be 0 or null unless "
+                f"controller.delay_compensation.mode is 'lead', got {lead:g} with mode "
+                f"{mode!r} (set the mode to 'lead' for an arm lead)"
+            )
         return self
 
     @model_validator(mode="after")

@@ -24,13 +24,22 @@ arm:                          # Mitsubishi PA10-7C, standard DH, theta offsets 0
     bandwidth_hz: 25.0        # joint velocity-servo bandwidth (assumption)
     damping_ratio: 1.0        # (assumption)
     armature_kgm2: [2.0, 2.0, 1.0, 1.0, 0.3, 0.3, 0.1]   # reflected rotor inertia (assumption)
+    velocity_time_constant_s: 0.003   # drive's first-order command lag before the PI loop [s]
+                                      # (assumed: ~50 Hz; FACTS.md gives only the 2 ms cycle)
+  encoders:                   # what the simulated servo interface reports
+    enabled: true             # false: the plant's exact joint angles and velocities
+    resolution_rad: 6.0e-6    # angle quantum (assumed: 2^20 counts/rev at the joint; typical
+                              # 2^17-2^20 count/rev absolute encoders through a harmonic drive)
+    velocity_filter_hz: 100.0 # low-pass on the differenced angles giving the velocity (assumed)
+    velocity_noise_rad_s: 1.0e-4   # sigma of noise on the reported velocity (assumed)
+    seed: 0                   # velocity-noise generator
   workspace:                  # allowed box for the flange, in W [m]
     min_m: [0.2, -0.6, 0.0]
     max_m: [1.1, 0.6, 1.3]
   ik:
     damping: 0.02             # damped least squares lambda
     position_gain_1_s: 20.0   # pulls the measured tip onto the virtual pose [1/s]
-    velocity_lead_s: null     # feed-forward lead [s]; null: the loop delay no compensator handles
+    velocity_lead_s: null     # lead of delay_compensation mode "lead" [s]; null: the loop delay
     limit_margin_deg: 5.0     # slow-down zone before each joint limit [deg]
 
 sensor:                       # ATI Gamma SI-32-2.5 (all values: check)
@@ -97,7 +106,8 @@ controller:                   # eq. (1): m dv/dt = q - K dx - C v, per axis (x y
   command_latency_s: 0.001    # controller -> servo (assumption)
   ramp_time_s: 0.5            # live parameter changes ramp over this time
   delay_compensation:
-    mode: "off"               # off | predictor (contact-force prediction) | passivity (PO/PC)
+    mode: lead                # off (none) | lead (arm lead) | predictor (contact-force
+                              # prediction) | passivity (PO/PC)
     threshold_J: 0.0          # passivity: energy surplus tolerated before damping [J]
     delay_s: null             # passivity pairing delay; null: sensor.delay_s + command_latency_s
     window_cycles: 5          # predictor: samples in the contact-stiffness regression

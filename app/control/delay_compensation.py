@@ -205,18 +205,23 @@ class ForcePredictor:
         v_tip_W: Sequence[float] | np.ndarray,
         p_tip_W: Sequence[float] | np.ndarray,
         p_virtual_W: Sequence[float] | np.ndarray,
+        a_tip_W: Sequence[float] | np.ndarray | None = None,
     ) -> np.ndarray:
         """The wrench to feed eq. (1) this cycle [N, N m], (6,) in W.
 
         wrench_W: (6,) compensated measured wrench at B (``sensor_delay_steps`` old).
         v_tip_W, p_tip_W: measured velocity [m/s] and position [m] of B now (joints).
         p_virtual_W: the virtual body's position now [m].
+        a_tip_W: B's acceleration signal [m/s^2] (a smoother's, itself some cycles old);
+        None: the difference of v_tip_W over the cycle. It is delayed like the positions.
         """
         vx, vy, vz = float(v_tip_W[0]), float(v_tip_W[1]), float(v_tip_W[2])
         pv = self._v_prev if self._v_prev is not None else (vx, vy, vz)
         self._v_prev = (vx, vy, vz)
         inv = 1.0 / self.dt
         a = ((vx - pv[0]) * inv, (vy - pv[1]) * inv, (vz - pv[2]) * inv)
+        if a_tip_W is not None:
+            a = (float(a_tip_W[0]), float(a_tip_W[1]), float(a_tip_W[2]))
         self._past.append((*a, float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
         old = self._past[0]  # tip acceleration and position when the sample was taken
         f = wrench_W.tolist() if isinstance(wrench_W, np.ndarray) else list(wrench_W)

@@ -24,6 +24,7 @@ import numpy as np
 from app.config import Config
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.ik import DifferentialIK
+from app.control.joint_estimator import MIN_HALF_WIDTH, JointAccelerationSmoother
 from app.control.safety import SafetyInputs, SafetyLimits, SafetySupervisor
 from app.control.tracking import Tracker, Tracking
 from app.control.virtual_body import (
@@ -72,6 +73,15 @@ class ControllerOutput:
         return self.passivity.as_extra() if self.passivity is not None else {}
 
 
+def joint_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
+    """The arm's joint accelerations at the F/T sample's age, for the force predictor
+    (None in other modes): a window of half-width max(sensor.delay_s / dt, MIN_HALF_WIDTH)."""
+    if cfg.controller.delay_compensation.mode != "predictor":
+        return None
+    delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
+    return JointAccelerationSmoother(cfg.loop.dt, max(delay_steps, MIN_HALF_WIDTH))
+
+
 class EmulationController:
     """Input wrench, virtual body (eq. 1-3), tracking IK and the safety gate."""
 
@@ -93,6 +103,9 @@ class EmulationController:
         inputs = AdmittanceInput(cfg, self.payload, params.m)
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
+        self.estimator = joint_estimator_from_config(cfg)
+        """Joint accelerations at the F/T sample's age for the force predictor (None in
+        other modes)."""
         self._last_seq = -1
         self._age = 0
 
@@ -225,7 +238,8 @@ class EmulationController:
         poses = self.mount.poses(frames.T_W_F)
         raw = wrench.wrench_S if wrench is not None else _NO_WRENCH
         w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-        virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s))
+        qdd = self.estimator.update(arm.q_rad) if self.estimator is not None else None
+        virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
         tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(

@@ -68,13 +68,13 @@ class Tracker:
 
     @classmethod
     def from_config(cls, cfg: Config, T_F_B: SE3) -> Tracker:
-        """Gain and lead from ``arm.ik`` (lead None: the loop delay, capped, when no delay
-        compensator runs; 0 with one, which owns the delay)."""
-        lead_s = cfg.arm.ik.velocity_lead_s
-        if lead_s is None:
+        """Gain from ``arm.ik``; a lead only in delay-compensation mode 'lead' (there
+        ``arm.ik.velocity_lead_s``, None: the loop delay capped at AUTO_LEAD_MAX_S)."""
+        lead_s = 0.0
+        if cfg.controller.delay_compensation.mode == "lead":
             loop_delay_s = cfg.sensor.delay_s + cfg.controller.command_latency_s
-            off = cfg.controller.delay_compensation.mode == "off"
-            lead_s = min(loop_delay_s, AUTO_LEAD_MAX_S) if off else 0.0
+            configured = cfg.arm.ik.velocity_lead_s
+            lead_s = min(loop_delay_s, AUTO_LEAD_MAX_S) if configured is None else configured
         ik = DifferentialIK.from_config(cfg.arm)
         return cls(ik, T_F_B, cfg.loop.dt, cfg.arm.ik.position_gain_1_s, lead_s)
 

@@ -51,7 +51,11 @@ class ArmMeasurement(NamedTuple):
     poses: MountPoses
     """Flange, sensor and base poses in W."""
     qd_rad_s: np.ndarray
-    """(7,) measured joint velocities [rad/s]."""
+    """(7,) joint velocities [rad/s] (measured, or the joint-state estimator's)."""
+    qdd_rad_s2: np.ndarray | None = None
+    """(7,) joint accelerations at the F/T sample's age [rad/s^2]
+    (:class:`~app.control.joint_estimator.JointAccelerationSmoother`; None: the predictor
+    differences the measured tip velocity)."""
 
 
 @dataclass(frozen=True)
@@ -155,7 +159,12 @@ class AdmittanceInput:
         p_W_B = arm.poses.T_W_B.p
         if self.predictor is not None:
             v_tip = tip_velocity_W(arm.frames, p_W_B, arm.qd_rad_s)
-            q_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W) + self.external_W
+            a_tip = None
+            if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
+                a_tip = tip_velocity_W(arm.frames, p_W_B, arm.qdd_rad_s2)
+            q_in = (
+                self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip) + self.external_W
+            )
         if self.inertial:
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
             a = virtual.accel_W

@@ -1,8 +1,9 @@
 """The simulated testbed rig: PA10-7C + F/T sensor + payload over the table, in MuJoCo.
 
 :class:`SimRig` implements :class:`app.types.rig.Rig`. The controller only sees
-:class:`SimArm` (joint angles and velocities, velocity commands after
-``controller.command_latency_s``) and :class:`SimSensor` (the ATI-convention wrench through
+:class:`SimArm` (encoder angles and the servo interface's velocities, velocity commands
+after ``controller.command_latency_s`` and the drive's lag, :mod:`app.sim.arm_interface`)
+and :class:`SimSensor` (the ATI-convention wrench through
 :class:`~app.sim.sensor_model.SensorModel`). Ground truth is for logging only.
 
 Timing: ``advance`` runs ``physics_substeps`` ``mj_step`` calls per control cycle, then
@@ -13,8 +14,6 @@ returned time; this adds to ``sensor.delay_s``.
 
 from __future__ import annotations
 
-from collections import deque
-
 import mujoco
 import numpy as np
 
@@ -24,6 +23,7 @@ from app.errors import ConfigError, ControllerError, EmulatorError
 from app.maths.se3 import SE3
 from app.model import mjcf
 from app.model.start_pose import default_start
+from app.sim.arm_interface import ArmInterface
 from app.sim.reference import RobotIds, apply_wrench_at_origin, read_body_truth
 from app.sim.sensor_model import SensorModel
 from app.types.rig import ArmState, DriverHealth, RigTruth, WrenchSample
@@ -42,28 +42,37 @@ _DIVERGENCE_WARNINGS = (
 
 
 class SimArm:
-    """Arm servo interface of the simulated PA10: exact encoders, delayed commands."""
+    """Arm servo interface of the simulated PA10: encoders out, lagged commands in
+    (:class:`~app.sim.arm_interface.ArmInterface`)."""
 
     def __init__(self, rig: SimRig) -> None:
         self._rig = rig
-        self.latency_cycles = int(round(rig.cfg.controller.command_latency_s / rig.dt))
+        self.interface = ArmInterface(rig.cfg, rig.dt)
+        self.latency_cycles = self.interface.command_path.latency_cycles
         self.latest = np.zeros(7)
-        self._line: deque[np.ndarray] = deque()
+        self._t_s = 0.0
         self.clear()
 
     def clear(self) -> None:
-        """Zero the latest command and the delay line."""
+        """Zero the latest command and the command path."""
         self.latest = np.zeros(7)
-        self._line = deque(np.zeros(7) for _ in range(self.latency_cycles))
+        self.interface.command_path.clear()
+
+    def sample(self, reset: bool = False) -> None:
+        """Read the encoders once this cycle (reset: start them at rest)."""
+        r = self._rig
+        enc = self.interface.encoders
+        if reset:
+            enc.reset(r.data.qpos[r.arm_qpos])
+        else:
+            enc.sample(r.data.qpos[r.arm_qpos], r.data.qvel[r.arm_dofs])
+        self._t_s = float(r.data.time)
 
     def read(self) -> ArmState:
-        """True joint angles [rad] and velocities [rad/s] now."""
-        r = self._rig
+        """Encoder angles [rad] and the interface's velocities [rad/s] of this cycle."""
+        enc = self.interface.encoders
         return ArmState(
-            t_s=float(r.data.time),
-            q_rad=r.data.qpos[r.arm_qpos].copy(),
-            qd_rad_s=r.data.qvel[r.arm_dofs].copy(),
-            seq=r.cycle,
+            t_s=self._t_s, q_rad=enc.q_rad.copy(), qd_rad_s=enc.qd_rad_s.copy(), seq=self._rig.cycle
         )
 
     def command(self, qd_rad_s: np.ndarray) -> None:
@@ -87,9 +96,8 @@ class SimArm:
         return None
 
     def next_applied(self) -> np.ndarray:
-        """Shift the delay line by one control cycle; the command the servo gets now."""
-        self._line.append(self.latest)
-        return self._line.popleft()
+        """Advance the command path by one control cycle; the servo's setpoint now."""
+        return self.interface.command_path.step(self.latest)
 
 
 class SimSensor:
@@ -175,6 +183,7 @@ class SimRig:
                     self._apply_external()
                 mujoco.mj_step(m, d)
             self.cycle += 1
+            self.arm.sample()
             self.sensor.acquire()
         bad = sum(int(d.warning[w].number) for w in _DIVERGENCE_WARNINGS)
         if bad != self._bad_qacc:
@@ -240,6 +249,7 @@ class SimRig:
         self.arm.clear()
         self.set_servo(np.zeros(7))
         self.cycle = 0
+        self.arm.sample(reset=True)
         self.sensor.reset()
         self.sensor.acquire()
         self._started = True

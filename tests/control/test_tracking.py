@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from app import config
 from app.control.tracking import AUTO_LEAD_MAX_S, Tracker, tracking_twist_W
 from app.control.virtual_body import VirtualStep
+from app.errors import ConfigError
 from app.maths.se3 import SE3
 from app.model.mount import mount_from_config
 from app.model.pa10 import PA10Kinematics
@@ -63,12 +64,35 @@ def test_tracker_ik_realises_the_commanded_twist() -> None:
 
 @pytest.mark.parametrize(
     ("mode", "expected_s"),
-    [("'off'", min(CFG.sensor.delay_s + CFG.controller.command_latency_s, AUTO_LEAD_MAX_S)),
-     ("passivity", 0.0), ("predictor", 0.0)],
+    [("lead", min(CFG.sensor.delay_s + CFG.controller.command_latency_s, AUTO_LEAD_MAX_S)),
+     ("'off'", 0.0), ("passivity", 0.0), ("predictor", 0.0)],
 )  # fmt: skip
-def test_automatic_lead_is_the_loop_delay_without_a_compensator(
-    mode: str, expected_s: float
-) -> None:
-    """Lead None: the loop delay (capped) with delay compensation off, 0 when one runs."""
+def test_only_the_lead_mode_leads(mode: str, expected_s: float) -> None:
+    """Lead None: the loop delay (capped) in mode 'lead'; no lead in any other mode ('off'
+    is off)."""
     cfg = config.load("astro_landing", [f"controller.delay_compensation.mode={mode}"])
     assert Tracker.from_config(cfg, MOUNT.T_F_B).lead_s == pytest.approx(expected_s)
+
+
+def test_off_commands_the_uncompensated_twist() -> None:
+    """Mode 'off': the commanded twist is the virtual twist plus the pull onto its pose, with
+    no lead on an accelerating virtual body (the uncompensated command)."""
+    cfg = config.load("astro_landing", ["controller.delay_compensation.mode='off'"])
+    tracker = Tracker.from_config(cfg, MOUNT.T_F_B)
+    q = HOME + np.array([0.1, -0.1, 0.05, 0.2, -0.1, 0.1, 0.0])
+    frames = KIN.chain(q)
+    T_W_B = MOUNT.poses(frames.T_W_F).T_W_B
+    v = np.array([0.0, 0.02, -0.1, 0.05, 0.0, 0.0])
+    virtual = _virtual(T_W_B, v, np.array([0.0, 0.0, 5.0, 0.0, 0.0, 0.0]))
+    out = tracker.track(q, frames, virtual, T_W_B)
+    assert tracker.lead_s == 0.0
+    np.testing.assert_allclose(out.twist_cmd_W, v, atol=1e-12)  # on target: v, no 5 m/s^2 lead
+
+
+def test_a_lead_outside_lead_mode_is_refused() -> None:
+    """arm.ik.velocity_lead_s > 0 with another mode is refused, naming the key and the mode."""
+    with pytest.raises(ConfigError, match=r"arm\.ik\.velocity_lead_s.*'off'"):
+        config.load(
+            "astro_landing",
+            ["controller.delay_compensation.mode='off'", "arm.ik.velocity_lead_s=0.01"],
+        )

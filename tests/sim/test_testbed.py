@@ -13,10 +13,14 @@ from app.model.start_pose import default_start
 from app.sim.testbed import SimRig
 from app.types.rig import Rig
 
+IDEAL_ARM = {"arm.encoders.enabled": False, "arm.servo.velocity_time_constant_s": 0.0}
+"""The plant itself: exact joint readings, no drive lag (tests/sim/test_arm_interface.py
+covers the interface)."""
+
 
 @pytest.fixture(scope="module")
 def rig() -> SimRig:
-    cfg = with_values(Config(), {"controller.command_latency_s": 0.0})
+    cfg = with_values(Config(), {"controller.command_latency_s": 0.0, **IDEAL_ARM})
     return SimRig(cfg)
 
 
@@ -194,7 +198,7 @@ def test_velocity_tracking_without_drift_under_load(rig):
 
 def test_command_latency_and_immediate_stop():
     """A command reaches the servo after latency_s / dt cycles; stop() zeroes it at once."""
-    cfg = with_values(Config(), {"controller.command_latency_s": 0.003})
+    cfg = with_values(Config(), {"controller.command_latency_s": 0.003, **IDEAL_ARM})
     rig = SimRig(cfg)
     rig.start()
     u = np.full(7, 0.01)

@@ -11,3 +11,5 @@ surface:                       # a softer, damped mat: reference rebound ~0.07 m
 controller:
   K: [0, 0, 0, 0, 0, 0]
   C: [0, 0, 0, 0, 0, 0]
+  delay_compensation:
+    mode: predictor            # contact-force prediction over the sensor delay

@@ -15,3 +15,5 @@ surface:
 controller:
   K: [0, 0, 0, 0, 0, 0]
   C: [0, 0, 0, 0, 0, 0]
+  delay_compensation:
+    mode: predictor            # contact-force prediction over the sensor delay

@@ -1,0 +1,141 @@
+r"""The simulated PA10's servo interface: encoders going out, a lagged command coming in.
+
+Pure numpy on preallocated arrays (nothing is allocated per cycle). Everything the
+controller sees of the simulated arm passes through :class:`ArmInterface`:
+
+- **Encoders** (:class:`EncoderModel`, ``arm.encoders``): each control cycle the true
+  joint angle is quantized to ``resolution_rad`` (round to the nearest count); the
+  reported velocity is what a servo interface gives, the difference of two consecutive
+  quantized angles over the cycle, through a first-order low-pass of cut-off
+  ``velocity_filter_hz`` (exact discretization, :math:`\alpha = 1 - e^{-2\pi f_c \Delta t}`),
+  plus Gaussian noise of ``velocity_noise_rad_s`` (generator seeded by
+  ``arm.encoders.seed``). ``enabled: false`` reports the plant's exact angles and
+  velocities.
+- **Command path** (:class:`ServoCommandPath`): a command reaches the joint servo
+  ``controller.command_latency_s`` later (a ring of whole control cycles), then through the
+  drive's first-order velocity lag ``arm.servo.velocity_time_constant_s``,
+  :math:`y_{k+1} = y_k + (1 - e^{-\Delta t/\tau})(u_k - y_k)`, held over the cycle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from app.config import Config, EncoderConfig
+
+N_JOINTS = 7
+NOISE_BLOCK = 1024
+"""Velocity-noise samples drawn per generator call (the stream is fixed by the seed)."""
+
+
+class EncoderModel:
+    """Joint angles and velocities as the servo interface reports them (module docstring)."""
+
+    def __init__(self, enc: EncoderConfig, dt: float) -> None:
+        """enc: the ``arm.encoders`` section. dt: sample period [s]."""
+        self.enabled = enc.enabled
+        self.resolution_rad = float(enc.resolution_rad)
+        self.noise_rad_s = float(enc.velocity_noise_rad_s) if enc.enabled else 0.0
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * enc.velocity_filter_hz * dt)
+        self.inv_dt = 1.0 / dt
+        self._seed = enc.seed
+        self.q_rad = np.zeros(N_JOINTS)
+        """(7,) reported (quantized) joint angles [rad]."""
+        self.qd_rad_s = np.zeros(N_JOINTS)
+        """(7,) reported joint velocities [rad/s]."""
+        self._q_prev = np.zeros(N_JOINTS)
+        self._qd_filt = np.zeros(N_JOINTS)
+        self._scratch = np.zeros(N_JOINTS)
+        self._noise = np.zeros((NOISE_BLOCK, N_JOINTS))
+        self._row = NOISE_BLOCK
+        self._rng = np.random.default_rng(self._seed)
+
+    def reset(self, q_true_rad: np.ndarray) -> None:
+        """Start at rest at these true angles [rad] (filter and noise stream restarted)."""
+        self._rng = np.random.default_rng(self._seed)
+        self._row = NOISE_BLOCK
+        self._quantize(q_true_rad, self._q_prev)
+        self.q_rad[:] = self._q_prev
+        self._qd_filt[:] = 0.0
+        self.qd_rad_s[:] = 0.0
+
+    def _quantize(self, q_rad: np.ndarray, out: np.ndarray) -> None:
+        if self.enabled and self.resolution_rad > 0.0:
+            np.divide(q_rad, self.resolution_rad, out=out)
+            np.rint(out, out=out)
+            out *= self.resolution_rad
+        else:
+            out[:] = q_rad
+
+    def sample(self, q_true_rad: np.ndarray, qd_true_rad_s: np.ndarray) -> None:
+        """One cycle: update q_rad and qd_rad_s from the plant's true state [rad, rad/s]."""
+        if not self.enabled:
+            self.q_rad[:] = q_true_rad
+            self.qd_rad_s[:] = qd_true_rad_s
+            return
+        self._quantize(q_true_rad, self.q_rad)
+        d = self._scratch
+        np.subtract(self.q_rad, self._q_prev, out=d)
+        d *= self.inv_dt
+        d -= self._qd_filt
+        d *= self.alpha
+        self._qd_filt += d
+        self._q_prev[:] = self.q_rad
+        self.qd_rad_s[:] = self._qd_filt
+        if self.noise_rad_s > 0.0:
+            if self._row >= NOISE_BLOCK:
+                self._rng.standard_normal(out=self._noise)
+                self._noise *= self.noise_rad_s
+                self._row = 0
+            self.qd_rad_s += self._noise[self._row]
+            self._row += 1
+
+
+class ServoCommandPath:
+    """Command latency (whole cycles) then the drive's first-order velocity lag."""
+
+    def __init__(self, latency_cycles: int, time_constant_s: float, dt: float) -> None:
+        """latency_cycles: control cycles a command waits (>= 0). time_constant_s: lag tau
+        [s] (0: none). dt: control period [s]."""
+        if latency_cycles < 0:
+            raise ValueError(f"latency_cycles must be >= 0, got {latency_cycles}")
+        self.latency_cycles = int(latency_cycles)
+        self.gain = 1.0 - math.exp(-dt / time_constant_s) if time_constant_s > 0.0 else 1.0
+        self._ring = np.zeros((self.latency_cycles + 1, N_JOINTS))
+        self._head = 0
+        self.setpoint_rad_s = np.zeros(N_JOINTS)
+        """(7,) velocity setpoint at the joint servo this cycle [rad/s]."""
+        self._scratch = np.zeros(N_JOINTS)
+
+    def clear(self) -> None:
+        """Zero every command in flight and the lag's state."""
+        self._ring[:] = 0.0
+        self.setpoint_rad_s[:] = 0.0
+
+    def step(self, command_rad_s: np.ndarray) -> np.ndarray:
+        """Queue this cycle's command [rad/s] (7,); the servo setpoint for the cycle now
+        starting (a view, valid until the next step)."""
+        self._ring[self._head] = command_rad_s
+        self._head = (self._head + 1) % len(self._ring)
+        arrived = self._ring[self._head]  # the command of latency_cycles ago
+        d = self._scratch
+        np.subtract(arrived, self.setpoint_rad_s, out=d)
+        d *= self.gain
+        self.setpoint_rad_s += d
+        return self.setpoint_rad_s
+
+
+class ArmInterface:
+    """Encoders and command path of the simulated arm, from the config."""
+
+    def __init__(self, cfg: Config, dt: float) -> None:
+        """cfg: the whole config (arm.encoders, arm.servo, controller.command_latency_s).
+        dt: control period [s]."""
+        self.encoders = EncoderModel(cfg.arm.encoders, dt)
+        self.command_path = ServoCommandPath(
+            int(round(cfg.controller.command_latency_s / dt)),
+            cfg.arm.servo.velocity_time_constant_s,
+            dt,
+        )
