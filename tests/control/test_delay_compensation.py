@@ -185,3 +185,28 @@ def test_astro_landing_predictor_harmless_without_delay() -> None:
     on = abs(_restitution_error_pct(0.0, "predictor", "arm.ik.velocity_lead_s=0"))
     off = abs(_restitution_error_pct(0.0, "off", "arm.ik.velocity_lead_s=0"))
     assert on <= off + 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise_factor", [1.0, 10.0])
+def test_encoder_noise_does_not_brake_free_flight(noise_factor: float) -> None:
+    """Realistic encoders (quantized angles, velocity noise sigma as configured and 10x it),
+    10 ms sensor delay, the predictor on: the approach velocity is within 1 % of the
+    commanded 0.13 m/s (on main the predictor braked it to 0.079 m/s at sigma = 1e-4)."""
+    from app.config import load
+    from app.experiments.runner import run_experiment
+
+    base = load("astro_landing")
+    sigma = base.arm.encoders.velocity_noise_rad_s * noise_factor
+    cfg = load(
+        "astro_landing",
+        [
+            "sensor.delay_s=0.01",
+            "experiment.reference=false",
+            f"arm.encoders.velocity_noise_rad_s={sigma}",
+        ],
+    )
+    assert cfg.arm.encoders.enabled and cfg.controller.delay_compensation.mode == "predictor"
+    approach = run_experiment(cfg).summary.emulation.approach_velocity
+    assert approach is not None
+    assert approach == pytest.approx(cfg.experiment.landing_velocity_m_s, rel=0.01)

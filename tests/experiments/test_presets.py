@@ -78,7 +78,7 @@ def test_bad_override_is_one_clear_line(capsys):
 
 
 def test_feed_forward_lead_closes_the_loop_delay_gap():
-    """The arm's feed-forward lead over the known loop delay (default) brings the landing's
+    """The arm's feed-forward lead over the known loop delay (mode 'lead') brings the landing's
     restitution within 3 % of the reference; without it the delay leaves a larger error."""
 
     def error(*overrides):
@@ -87,8 +87,8 @@ def test_feed_forward_lead_closes_the_loop_delay_gap():
         assert e is not None and r is not None
         return abs(e - r) / r
 
-    with_lead = error()
-    without = error("arm.ik.velocity_lead_s=0")
+    with_lead = error("controller.delay_compensation.mode=lead")
+    without = error("controller.delay_compensation.mode='off'")
     assert with_lead <= 0.03
     assert without > with_lead + 0.01
 
@@ -96,6 +96,10 @@ def test_feed_forward_lead_closes_the_loop_delay_gap():
 def test_long_sensor_delay_stays_stable_in_free_flight():
     """With 20 ms of sensor delay and the automatic lead, the landing still runs to its end
     without a safety fault (the lead is capped below what destabilizes free flight)."""
-    res = run_experiment(config.load("astro_landing", ["sensor.delay_s=0.02"]))
+    res = run_experiment(
+        config.load(
+            "astro_landing", ["sensor.delay_s=0.02", "controller.delay_compensation.mode=lead"]
+        )
+    )
     emu = res.summary.emulation
     assert emu.contact and emu.restitution is not None

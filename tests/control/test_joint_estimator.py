@@ -1,0 +1,91 @@
+"""The joint-acceleration smoother against closed forms: exact on quadratics, unbiased and
+as noisy as its weights say on quantized angles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.control.joint_estimator import (
+    JointAccelerationSmoother,
+    quadratic_acceleration_weights,
+)
+
+DT = 1e-3
+RES = 6e-6
+
+
+def test_weights_annihilate_lines_and_read_quadratics() -> None:
+    """sum w = 0, sum w j = 0 and sum w (j dt)^2 / 2 = 1: exact second derivative."""
+    for h in (1, 5, 10, 20):
+        w = quadratic_acceleration_weights(h, DT)
+        t = np.arange(-h, h + 1) * DT
+        assert w.sum() == pytest.approx(0.0, abs=1e-6)
+        assert w @ t == pytest.approx(0.0, abs=1e-9)
+        assert w @ (t * t / 2.0) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_constant_acceleration_is_read_exactly_h_cycles_late() -> None:
+    """q = q0 + v t + a t^2 / 2 per joint: after 2h+1 cycles the estimate is a (zero lag at
+    the window's centre), and 0 before the window is full."""
+    sm = JointAccelerationSmoother(DT, 10)
+    a = np.linspace(-2.0, 2.0, 7)
+    for k in range(40):
+        t = k * DT
+        out = sm.update(0.3 + 0.1 * t + 0.5 * a * t * t)
+        if k < 20:
+            np.testing.assert_array_equal(out, 0.0)
+    np.testing.assert_allclose(out, a, rtol=1e-6, atol=1e-6)
+
+
+def test_ramp_then_brake_is_centred() -> None:
+    """A joint coasting at 0.1 rad/s that brakes at 3 rad/s^2 from t_b: the estimate h cycles
+    late follows the true acceleration at t - h dt (0 before, -3 once the window is past)."""
+    h = 10
+    sm = JointAccelerationSmoother(DT, h)
+    t_b = 0.05
+    for k in range(120):
+        t = k * DT
+        q = 0.1 * t - (1.5 * (t - t_b) ** 2 if t > t_b else 0.0)
+        est = sm.update(np.full(7, q))[0]
+        t_est = t - h * DT
+        if t_est + h * DT < t_b and k >= 2 * h:
+            assert est == pytest.approx(0.0, abs=1e-6)
+        if t_est - h * DT > t_b:
+            assert est == pytest.approx(-3.0, rel=1e-6)
+
+
+def test_quantized_constant_velocity_is_unbiased_with_the_predicted_noise() -> None:
+    """A constant-velocity joint read through 6e-6 rad encoders: mean estimate 0 (no bias)
+    and standard deviation about sigma_q sqrt(sum w^2), sigma_q = r / sqrt(12)."""
+    h = 10
+    sm = JointAccelerationSmoother(DT, h)
+    rng = np.random.default_rng(1)
+    v = rng.uniform(-0.3, 0.3, 7)
+    q0 = rng.uniform(-1.0, 1.0, 7)
+    est = []
+    for k in range(6000):
+        q = np.rint((q0 + v * k * DT) / RES) * RES
+        out = sm.update(q)
+        if k > 2 * h:
+            est.append(out.copy())
+    e = np.array(est)
+    sigma = RES / np.sqrt(12.0) * np.sqrt(np.sum(quadratic_acceleration_weights(h, DT) ** 2))
+    assert abs(e.mean()) < 0.05 * sigma
+    assert e.std() == pytest.approx(sigma, rel=0.25)
+    assert e.std() < 0.03  # rad/s^2: ~0.1 N of a 4.6 kg payload at a 1 m lever
+
+
+def test_reset_forgets_the_window() -> None:
+    """After reset the estimate is 0 until a new window is full."""
+    sm = JointAccelerationSmoother(DT, 2)
+    for k in range(10):
+        sm.update(np.full(7, (k * DT) ** 2))
+    sm.reset()
+    np.testing.assert_array_equal(sm.update(np.ones(7)), 0.0)
+
+
+def test_bad_window_is_refused() -> None:
+    """A half-width below 1 is refused with the allowed values."""
+    with pytest.raises(ValueError, match="half_width >= 1"):
+        JointAccelerationSmoother(DT, 0)
