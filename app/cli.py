@@ -14,8 +14,10 @@
     mgemu report DIR            (a find-landing result directory)
     mgemu list
 
-A user mistake (bad config value, unknown experiment, unreadable file) prints one clear
-line and exits with status 2; it never shows a traceback.
+Exit status: 0 done; 1 a check failed (``check-bridge``); 2 a user mistake (bad config
+value, unknown experiment, unreadable file: one clear line, never a traceback); 3 ``run``:
+the run faulted (the summary lists the faults, its metrics stop at the first); 130
+interrupted.
 """
 
 from __future__ import annotations
@@ -88,6 +90,7 @@ def format_summary(summary: RunSummary) -> str:
     e, r = emu.restitution, ref.restitution
     if e is not None and r:
         lines.append(f"{'restitution error':32s}{100 * (e - r) / r:>15.1f}%")
+    lines += _safety_lines(summary)
     resp = summary.response
     if resp is not None:
         lines.append(
@@ -101,6 +104,20 @@ def format_summary(summary: RunSummary) -> str:
             vals = [_fmt(getattr(d, key), unit) for d in (resp.emulation, resp.closed_form)]
             lines.append(f"{label:32s}" + "".join(f"{v:>16s}" for v in vals))
     return "\n".join(lines)
+
+
+def _safety_lines(summary: RunSummary) -> list[str]:
+    """The safety state, each fault and, when not valid, why."""
+    safety = summary.safety
+    faults = ", ".join(f"{f.reason} at {f.t_s:.3f} s" for f in safety.faults) or "no faults"
+    lines = [f"{'safety':32s}{safety.final_state} ({faults})"]
+    lines.append(f"{'valid':32s}{'yes' if summary.valid else 'no'}")
+    lines += [f"  not valid: {why}" for why in summary.invalid]
+    return lines
+
+
+EXIT_FAULTED = 3
+"""``mgemu run``'s exit status when the run faulted."""
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -119,7 +136,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(format_summary(result.summary))
         if out is not None:
             print(f"session log: {out}")
-    return 0
+    return EXIT_FAULTED if result.summary.safety.faulted else 0
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -366,7 +383,13 @@ def build_parser() -> argparse.ArgumentParser:
             help="override a config value, e.g. controller.K=[0,0,0,0,0,0]",
         )
 
-    r = sub.add_parser("run", help="run an experiment headless and summarize it")
+    r = sub.add_parser(
+        "run",
+        help="run an experiment headless and summarize it",
+        description="Run an experiment headless and summarize it, emulation beside "
+        "reference. Exit status: 0 done, 2 a bad config value or name, 3 the run faulted "
+        "(the summary lists the faults; its metrics stop at the first).",
+    )
     r.add_argument("experiment", help="preset name (see `mgemu list`) or a YAML file")
     with_set(r)
     r.add_argument("--out", help="session log path (.mcap); default runs/NAME-TIME.mcap")

@@ -108,16 +108,16 @@ def confirm_one(job: ConfirmJob) -> list[dist.Row]:
     t0 = time.perf_counter()
     result = run_experiment(cfg, rig=attitude_rig(cfg, case.attitude_W_B()))
     summary = summary_dict(result.summary)
-    faults = [
-        str(e.data.get("reason", e.message))
-        for e in result.events
-        if e.kind == "safety" and e.data.get("to") == "FAULT"
-    ]
+    faults = [f"{f.reason} at {f.t_s:.3f} s" for f in result.summary.safety.faults]
     grav = Gravity.of(cfg.controller.gravity)
     normal = surface_normal_W(case.tilt_deg)
     body = emulated_body(cfg)
     h = result.history
-    row: dist.Row = {"wall_s": time.perf_counter() - t0, "fault": "; ".join(faults)}
+    row: dist.Row = {
+        "wall_s": time.perf_counter() - t0,
+        "fault": "; ".join(faults),
+        "valid": result.summary.valid,
+    }
     for tag, truths in (("emu", h.truth), ("ref", h.reference)):
         o = world_outcome(np.asarray(h.t_s), truths, body, normal, case.approach_velocity_m_s)
         v = judge(

@@ -184,6 +184,7 @@ _CONFIRM_COLS = (
     "pitch_deg",
     "status",
     "fault",
+    "valid",
     "attached_coarse",
     "attached_ref",
     "attached_emu",

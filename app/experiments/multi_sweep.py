@@ -129,7 +129,8 @@ SPACE_COLUMNS = (
 
 def space_table(rows: list[dist.Row], keys: list[str]) -> str:
     """A fixed-width table: the keys, restitution emulation/reference, their error."""
-    head = [k.split(".")[-1] for k in keys] + [h for h, _ in SPACE_COLUMNS] + ["e err [%]"]
+    head = [k.split(".")[-1] for k in keys] + [h for h, _ in SPACE_COLUMNS]
+    head += ["e err [%]", "valid"]
     lines = ["  ".join(f"{h:>12}" for h in head)]
     for r in rows:
         lead = "  ".join(f"{_short(r.get(k)):>12}" for k in keys)
@@ -139,8 +140,16 @@ def space_table(rows: list[dist.Row], keys: list[str]) -> str:
         vals = [_num(r.get(c)) for _, c in SPACE_COLUMNS]
         e, ref = vals[0], vals[1]
         vals.append(100.0 * (e - ref) / ref if ref else math.nan)
-        lines.append(lead + "  " + "  ".join(f"{v:12.4g}" for v in vals))
+        cells = "  ".join(f"{v:12.4g}" for v in vals)
+        lines.append(f"{lead}  {cells}  {_validity(r):>12}")
     return "\n".join(lines)
+
+
+def _validity(r: dist.Row) -> str:
+    """'yes', 'fault' or 'no' from a flat row ('?' for a custom runner's row without it)."""
+    if "valid" not in r:
+        return "?"
+    return "yes" if r["valid"] else "fault" if r.get("safety.faults") else "no"
 
 
 def _num(v: Any) -> float:

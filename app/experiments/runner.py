@@ -27,6 +27,8 @@ from app.types.results import (
     LogState,
     PulseResponse,
     RunSummary,
+    SafetyFault,
+    SafetyReport,
     WorldMetrics,
 )
 from app.types.rig import Rig
@@ -69,15 +71,27 @@ def _track(truths: list[BodyTruth], body: EmulatedBody) -> _Track:
     )
 
 
+def _until(
+    t: np.ndarray, truths: list[BodyTruth], t_end_s: float | None
+) -> tuple[np.ndarray, list[BodyTruth]]:
+    """The samples of one world (tail-aligned with t) up to t_end_s (all when None)."""
+    n = min(len(t), len(truths))
+    t, truths = t[len(t) - n :], truths[len(truths) - n :]
+    if t_end_s is None:
+        return t, truths
+    k = int(np.searchsorted(t, t_end_s, side="right"))
+    return t[:k], truths[:k]
+
+
 def _metrics(
     t: np.ndarray, truths: list[BodyTruth], normal: np.ndarray, body: EmulatedBody
 ) -> WorldMetrics:
     """Impact metrics on the velocity of the whole emulated body's centre of mass."""
-    if not truths:
+    n = min(len(t), len(truths))
+    if n < 2:
         return WorldMetrics.not_run()
-    tr = _track(truths, body)
-    n = min(len(t), len(tr.vcom_W))
-    m = summarize_impact(t[-n:], tr.foot_force_W[-n:], tr.vcom_W[-n:], normal, body.mass_kg)
+    tr = _track(truths[-n:], body)
+    m = summarize_impact(t[-n:], tr.foot_force_W, tr.vcom_W, normal, body.mass_kg)
     return WorldMetrics.no_contact() if m is None else WorldMetrics.of_impact(m)
 
 
@@ -96,7 +110,9 @@ def _response(t: np.ndarray, truths: list[BodyTruth], axis: int, t_free: float) 
     return DampedResponse(zeta, period)
 
 
-def _pulse_responses(session: Session, t: np.ndarray) -> PulseResponse | None:
+def _pulse_responses(
+    session: Session, t: np.ndarray, truths: list[BodyTruth]
+) -> PulseResponse | None:
     from app.analysis.response import closed_form_metrics
 
     pulse = session.cfg.experiment.pulse
@@ -109,33 +125,61 @@ def _pulse_responses(session: Session, t: np.ndarray) -> PulseResponse | None:
     return PulseResponse(
         axis="xyz"[axis],
         closed_form=DampedResponse(zeta, period),
-        emulation=_response(t, session.history.truth, axis, t_free),
+        emulation=_response(t, truths, axis, t_free),
     )
 
 
-def _fidelity(t: np.ndarray, h: History, normal: np.ndarray, eb: EmulatedBody) -> Fidelity | None:
-    """app.analysis.fidelity of the emulated body against the reference (tail-aligned)."""
+def _fidelity(
+    t: np.ndarray, h: History, normal: np.ndarray, eb: EmulatedBody, t_end_s: float | None
+) -> Fidelity | None:
+    """app.analysis.fidelity of the emulated body against the reference (tail-aligned),
+    up to t_end_s (the first fault) when given."""
     from app.analysis.fidelity import fidelity
 
     n = min(len(t), len(h.truth), len(h.reference))
     if n < 2:
         return None
-    emu, ref = _track(h.truth[-n:], eb), _track(h.reference[-n:], eb)
-    return fidelity(t[-n:], emu, ref, normal, eb.mass_kg)
+    t, emu_truth = _until(t[-n:], h.truth[-n:], t_end_s)
+    ref_truth = h.reference[-n:][: len(t)]
+    if len(t) < 2:
+        return None
+    return fidelity(t, _track(emu_truth, eb), _track(ref_truth, eb), normal, eb.mass_kg)
+
+
+def safety_report(session: Session) -> SafetyReport:
+    """The supervisor's final state and every fault (from the session's safety events)."""
+    faults = tuple(
+        SafetyFault(round(float(ev.t_s), 9), str(ev.data.get("reason", ev.message)))
+        for ev in session.events
+        if ev.kind == "safety" and ev.data.get("to") == "FAULT"
+    )
+    return SafetyReport(final_state=session.controller.safety.state.name, faults=faults)
 
 
 def summarize(session: Session) -> RunSummary:
-    """The run's metrics, emulation beside reference."""
+    """The run's metrics, emulation beside reference; the emulation's stop at the first
+    safety fault (after it the braked robot rests on the table: no metric of the run)."""
+    from app.analysis.validity import invalid_reasons
+
     h = session.history
     t = np.asarray(h.t_s)
     normal = surface_normal_W(session.cfg.surface.tilt_deg)
+    safety = safety_report(session)
+    t_fault = safety.first_fault_s
+    emulation = _metrics(*_until(t, h.truth, t_fault), normal, session.body)
+    reference = _metrics(t, h.reference, normal, session.body)
+    response = _pulse_responses(session, *_until(t, h.truth, t_fault))
+    invalid = invalid_reasons(safety, emulation, reference, response)
     return RunSummary(
         experiment=session.cfg.experiment.name,
-        emulation=_metrics(t, h.truth, normal, session.body),
-        reference=_metrics(t, h.reference, normal, session.body),
+        emulation=emulation,
+        reference=reference,
         emulated_mass_kg=float(session.body.mass_kg),
-        fidelity=_fidelity(t, h, normal, session.body),
-        response=_pulse_responses(session, t),
+        fidelity=_fidelity(t, h, normal, session.body, t_fault),
+        safety=safety,
+        valid=not invalid,
+        invalid=invalid,
+        response=response,
     )
 
 

@@ -186,7 +186,7 @@ def sweep_table(rows: list[SweepRow]) -> str:
     key = rows[0].key if rows else "value"
     ck = rows[0].compare_key if rows else None
     head = [key] + ([ck.split(".")[-1]] if ck else []) + [c[0] for c in COLUMNS]
-    head += ["e err", "e err [%]"]
+    head += ["e err", "e err [%]", "valid"]
     lines = ["  ".join(f"{h:>12}" for h in head)]
     for r in rows:
         lead = f"{r.value!s:>12}  " + (f"{r.compare_value!s:>12}  " if ck else "")
@@ -196,8 +196,13 @@ def sweep_table(rows: list[SweepRow]) -> str:
         s = r.summary
         vals = [_num(get(s)) for _, get in COLUMNS]
         vals += list(restitution_error(r))
-        lines.append(lead + "  ".join(f"{v:12.4g}" for v in vals))
+        lines.append(lead + "  ".join(f"{v:12.4g}" for v in vals) + f"  {validity(s):>12}")
     return "\n".join(lines)
+
+
+def validity(s: RunSummary) -> str:
+    """'yes', 'fault' (the run faulted) or 'no' (a metric does not apply) for a table."""
+    return "yes" if s.valid else "fault" if s.safety.faulted else "no"
 
 
 def sweep_records(rows: list[SweepRow]) -> list[dict[str, Any]]:

@@ -149,8 +149,38 @@ class LogState(msgspec.Struct, frozen=True):
     records_dropped: int
 
 
+class SafetyFault(msgspec.Struct, frozen=True):
+    """One transition to FAULT (or a further fault while in it) during a run."""
+
+    t_s: float
+    """Session time of the fault [s]."""
+    reason: str
+
+
+class SafetyReport(msgspec.Struct, frozen=True):
+    """How the run's safety supervisor ended, and every fault on the way."""
+
+    final_state: str
+    """IDLE | ARMED | RUNNING | PAUSED | STOPPED | FAULT at the end of the run."""
+    faults: tuple[SafetyFault, ...]
+    """In time order; empty when nothing faulted."""
+
+    @property
+    def faulted(self) -> bool:
+        return bool(self.faults)
+
+    @property
+    def first_fault_s(self) -> float | None:
+        """Time of the first fault [s] (None when nothing faulted)."""
+        return self.faults[0].t_s if self.faults else None
+
+
 class RunSummary(msgspec.Struct, frozen=True, omit_defaults=True):
-    """The metrics of one headless run, emulation beside reference (``mgemu run --json``)."""
+    """The metrics of one headless run, emulation beside reference (``mgemu run --json``).
+
+    After a safety fault the emulated robot is braked (it rests on the table, or hangs):
+    the emulation's metrics and the fidelity stop at the first fault, the reference's
+    (which never faults) cover the whole run, and ``valid`` is false."""
 
     experiment: str
     emulation: WorldMetrics
@@ -159,6 +189,11 @@ class RunSummary(msgspec.Struct, frozen=True, omit_defaults=True):
     """[kg]"""
     fidelity: Fidelity | None
     """None when the run had fewer than two samples of both worlds."""
+    safety: SafetyReport
+    valid: bool
+    """False when the run faulted or its headline metric does not apply (see ``invalid``)."""
+    invalid: tuple[str, ...]
+    """Why the run is not valid, one sentence each (empty when valid)."""
     response: PulseResponse | None = None
     """Only for experiments with an external wrench pulse (left out otherwise)."""
     log: LogState | None = None

@@ -18,7 +18,14 @@ from app.experiments.sweep import (
     sweep_records,
     sweep_table,
 )
-from app.types.results import ImpactMetrics, RunSummary, SweepRow, WorldMetrics
+from app.types.results import (
+    ImpactMetrics,
+    RunSummary,
+    SafetyReport,
+    SweepRow,
+    WorldMetrics,
+    to_builtins,
+)
 
 
 def _world(e: float) -> WorldMetrics:
@@ -28,7 +35,8 @@ def _world(e: float) -> WorldMetrics:
 def fake_runner(cfg: Config) -> RunSummary:
     """A picklable stand-in for the engine's run_summary: restitution grows with delay."""
     e = 1.0 + 20.0 * cfg.sensor.delay_s
-    return RunSummary(cfg.experiment.name, _world(e), _world(1.0), 2.0, None)
+    ok = SafetyReport("STOPPED", ())
+    return RunSummary(cfg.experiment.name, _world(e), _world(1.0), 2.0, None, ok, True, ())
 
 
 def failing_runner(cfg: Config) -> RunSummary:
@@ -118,16 +126,9 @@ def test_sweep_json_rows_are_flat_as_before() -> None:
     ok = SweepRow("delay_s", 0.0, fake_runner(load("velocity_profile")))
     failed = SweepRow("delay_s", 0.01, None, "boom", "controller.m", 4.0)
     a, b = json.loads(json.dumps(sweep_records([ok, failed])))
-    assert list(a) == [
-        "key",
-        "value",
-        "error",
-        "experiment",
-        "emulation",
-        "reference",
-        "emulated_mass_kg",
-        "fidelity",
-    ]
+    assert list(a)[:4] == ["key", "value", "error", "experiment"]
+    assert list(a)[3:] == list(to_builtins(ok.summary))  # the summary's keys, in order
+    assert {"safety", "valid", "invalid"} <= set(a)
     assert a["error"] is None and a["reference"]["restitution"] == 1.0
     assert a["emulation"]["contact"] is True
     assert b == {
