@@ -368,12 +368,10 @@ class SurfaceConfig(_Model):
     """Stiffness K of the table top's suspension along its normal, for the whole top (all
     feet on it together) [N/m] (assumption: a table with a rubber mat). A rigid landing of
     mass m lasts pi sqrt(m / K) (eq. 20)."""
-    damping_Ns_m: Annotated[float, Field(ge=0.0, le=1e5)] | None = None
-    """Damper c of the suspension, parallel to K [N s/m]; None: 2 damping_ratio sqrt(K M)
-    with M the emulated body's mass (app.model.emulated), the reference mass."""
-    damping_ratio: Annotated[float, Field(ge=0.0, le=2.0)] = 0.2
-    """Damping ratio of the emulated body of mass M on the spring K [-]; sets damping_Ns_m
-    when that is None, ignored otherwise."""
+    damping_Ns_m: Annotated[float, Field(ge=0.0, le=1e5)] = 216.0
+    """Damper c of the suspension, parallel to K [N s/m] (assumption): a property of the
+    table, whatever lands on it. 216 N s/m gives the default 14.62 kg emulated body a
+    damping ratio c / (2 sqrt(K M)) = 0.2 on the default 20 kN/m."""
     top_mass_kg: Annotated[float, Field(ge=0.01, le=50.0)] = 0.3
     """Moving mass of the table top [kg] (assumption). It joins the landing mass m (contact
     time pi sqrt((m + top) / K)); the foot contact's stiffness grows with it, and building

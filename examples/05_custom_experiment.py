@@ -29,7 +29,7 @@ EXPERIMENT = textwrap.dedent(
       payload: probe
     surface:
       stiffness_N_m: 8000.0
-      damping_ratio: 0.3
+      damping_Ns_m: 186.0        # zeta 0.3 for the 12 kg emulated probe
     """
 )
 

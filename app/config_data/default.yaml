@@ -77,8 +77,8 @@ surface:                      # the landing table: a top on a spring-damper alon
   tilt_deg: 0.0               # theta of eq. (23)-(28), about W's y axis
   friction: 0.6               # mu (assumption)
   stiffness_N_m: 20000.0      # K of the whole top [N/m] (assumption: a table with a rubber mat)
-  damping_Ns_m: null          # c [N s/m]; null: 2 damping_ratio sqrt(K M), M the emulated mass
-  damping_ratio: 0.2          # of the emulated body on K, when damping_Ns_m is null
+  damping_Ns_m: 216.0         # c [N s/m] of the top's suspension, the table's own (assumption):
+                              # zeta = c / (2 sqrt(K M)) = 0.2 for the default M = 14.62 kg
   top_mass_kg: 0.3            # moving mass of the top (assumption)
 
 controller:                   # eq. (1): m dv/dt = q - K dx - C v, per axis (x y z rx ry rz)

@@ -14,11 +14,12 @@ Here the compliance is a joint, whose passive forces are not mass-scaled:
   ``table_slide`` along the tilted normal, with MuJoCo ``stiffness`` :math:`K` =
   ``surface.stiffness_N_m`` [N/m] and ``damping`` :math:`c` [N s/m]:
   :math:`m_t\ddot x = -Kx - c\dot x + f_{feet}`;
-- :math:`c` = ``surface.damping_Ns_m``, or :math:`2\zeta\sqrt{K M}` with :math:`\zeta` =
-  ``surface.damping_ratio`` and the reference mass :math:`M` the emulated body's mass
-  (:func:`app.model.emulated.emulated_body`): a rigid body of mass M landing on the table
-  then has damping ratio :math:`\zeta` (restitution :math:`e^{-\pi\zeta/\sqrt{1-\zeta^2}}`)
-  and, undamped, contact time :math:`\pi\sqrt{(M + m_t)/K}` (eq. 20, the top's mass added);
+- :math:`c` = ``surface.damping_Ns_m``, a property of the table, never of what lands on
+  it: a rigid body of mass M landing on the table has damping ratio
+  :math:`\zeta = c / (2\sqrt{K M})` (restitution :math:`e^{-\pi\zeta/\sqrt{1-\zeta^2}}`,
+  :func:`damping_ratio_for`), so a lighter virtual mass rebounds less and a heavier one
+  more, as on a real table; undamped, contact time :math:`\pi\sqrt{(M + m_t)/K}` (eq. 20,
+  the top's mass added);
 - the foot/top contact itself is stiff: standard solref ``(timeconst, dampratio)`` with
   timeconst = :data:`CONTACT_TIMECONST_STEPS` physics steps, dampratio
   :data:`CONTACT_DAMPRATIO` and the constant impedance of :data:`app.model.mjcf.CONTACT_SOLIMP`.
@@ -79,19 +80,10 @@ def physics_step_s(cfg: Config) -> float:
     return 1.0 / (cfg.loop.rate_hz * cfg.loop.physics_substeps)
 
 
-def reference_mass_kg(cfg: Config) -> float:
-    """Mass M the damping ratio refers to: the emulated body's mass [kg]."""
-    from app.model.emulated import emulated_body
-
-    return float(emulated_body(cfg).mass_kg)
-
-
-def damping_Ns_m(cfg: Config) -> float:
-    r"""Suspension damper [N s/m]: surface.damping_Ns_m, else :math:`2\zeta\sqrt{K M}`."""
+def damping_ratio_for(cfg: Config, mass_kg: float) -> float:
+    r"""Damping ratio :math:`c / (2\sqrt{K M})` of a rigid body of mass M on the table [-]."""
     s = cfg.surface
-    if s.damping_Ns_m is not None:
-        return float(s.damping_Ns_m)
-    return 2.0 * s.damping_ratio * math.sqrt(s.stiffness_N_m * reference_mass_kg(cfg))
+    return float(s.damping_Ns_m) / (2.0 * math.sqrt(s.stiffness_N_m * mass_kg))
 
 
 def contact_stiffness_N_m(cfg: Config) -> float:
@@ -107,7 +99,7 @@ def surface_params(cfg: Config) -> SurfaceParams:
     tau = CONTACT_TIMECONST_STEPS * physics_step_s(cfg)
     return SurfaceParams(
         stiffness_N_m=float(s.stiffness_N_m),
-        damping_Ns_m=damping_Ns_m(cfg),
+        damping_Ns_m=float(s.damping_Ns_m),
         top_mass_kg=float(s.top_mass_kg),
         contact_solref=(tau, CONTACT_DAMPRATIO),
         contact_stiffness_N_m=contact_stiffness_N_m(cfg),
@@ -132,6 +124,6 @@ def check_surface(cfg: Config, p: SurfaceParams) -> None:
             f"surface: the {p.top_mass_kg:g} kg table top on K = {p.stiffness_N_m:g} N/m, "
             f"c = {p.damping_Ns_m:.3g} N s/m moves too fast for the {h:g} s physics step "
             f"(|s| h = {np.abs(roots).max() * h:.2f} > {MAX_TOP_OMEGA_DT}); raise "
-            "surface.top_mass_kg, lower surface.damping_Ns_m / damping_ratio or raise "
+            "surface.top_mass_kg, lower surface.damping_Ns_m or raise "
             "loop.physics_substeps"
         )

@@ -3,8 +3,7 @@ r"""A kinematic rig: the cheap test double beside :class:`app.sim.testbed.SimRig
 No physics engine: the arm's joints follow their velocity commands exactly (one cycle of
 command latency, ``q += qd dt``, clipped to the joint limits); the robot is rigid at its
 rest posture, and the table pushes each foot with a linear spring-damper along its normal
-(``surface.stiffness_N_m``, ``surface.damping_Ns_m`` or 2·ζ·√(K·m) from
-``surface.damping_ratio`` with the payload mass). The F/T sensor reads, quasi-statically,
+(``surface.stiffness_N_m``, ``surface.damping_Ns_m``). The F/T sensor reads, quasi-statically,
 what the payload hangs on it::
 
     F_S = R_W_S^T (m g + sum_i f_i + f_ext),   T_S = sum_j r_j,S x F_j,S
@@ -97,11 +96,7 @@ class KinematicRig:
         self._normal_W = rot_y(math.radians(s.tilt_deg))[:, 2]
         self._top_W = np.array([s.center_m[0], s.center_m[1], s.height_m])
         self._k_N_m = s.stiffness_N_m
-        self._c_Ns_m = (
-            s.damping_Ns_m
-            if s.damping_Ns_m is not None
-            else 2.0 * s.damping_ratio * math.sqrt(s.stiffness_N_m * self._mass_kg)
-        )
+        self._c_Ns_m = s.damping_Ns_m
         self.arm = KinematicArm(self)
         self.sensor = KinematicSensor(self)
         self._wrench_ext_W = np.zeros(6)

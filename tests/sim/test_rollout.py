@@ -20,7 +20,7 @@ G_ITOKAWA = 8.7e-5
 
 
 def _cfg(gravity: str | None = None, **surface) -> Config:
-    values = {"surface.stiffness_N_m": 1.0e4, "surface.damping_ratio": 0.7}
+    values = {"surface.stiffness_N_m": 1.0e4, "surface.damping_Ns_m": 535.0}
     values.update({f"surface.{k}": v for k, v in surface.items()})
     if gravity is not None:
         values["controller.gravity.preset"] = gravity

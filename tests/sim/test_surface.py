@@ -27,8 +27,8 @@ def _slide(model: mujoco.MjModel) -> tuple[int, int]:
 
 @pytest.mark.parametrize("tilt", [0.0, 15.0])
 def test_table_joint_is_the_configured_spring_along_the_normal(tilt: float) -> None:
-    """The top slides along Ry(tilt) e_z on stiffness K and damper 2 zeta sqrt(K M) (or the
-    configured damping_Ns_m), weighs top_mass_kg, and feet and table share one solref."""
+    """The top slides along Ry(tilt) e_z on stiffness K and the configured damper
+    damping_Ns_m, weighs top_mass_kg, and feet and table share one solref."""
     cfg = with_values(Config(), {"surface.tilt_deg": tilt})
     model = mjcf.testbed_model(cfg)
     data = mujoco.MjData(model)
@@ -38,14 +38,29 @@ def test_table_joint_is_the_configured_spring_along_the_normal(tilt: float) -> N
     axis_W = data.xaxis[j.id]
     np.testing.assert_allclose(axis_W, rot_y(np.radians(tilt))[:, 2], atol=1e-12)
     assert model.jnt_stiffness[j.id] == pytest.approx(cfg.surface.stiffness_N_m)
-    m_ref = emulated_body(cfg).mass_kg
-    c = 2 * cfg.surface.damping_ratio * np.sqrt(cfg.surface.stiffness_N_m * m_ref)
-    assert model.dof_damping[dof] == pytest.approx(c)
+    assert model.dof_damping[dof] == pytest.approx(cfg.surface.damping_Ns_m)
     assert model.body("table_top").mass[0] == pytest.approx(cfg.surface.top_mass_kg)
     assert model.body_gravcomp[model.body("table_top").id] == 1
     np.testing.assert_allclose(model.geom("table").solref, model.geom("foot1").solref)
     cfg = with_values(cfg, {"surface.damping_Ns_m": 42.0})
     assert surface.surface_params(cfg).damping_Ns_m == 42.0
+
+
+@pytest.mark.parametrize("m_kg", [2.0, 10.0, 40.0])
+def test_table_damping_does_not_change_with_the_virtual_mass(m_kg: float) -> None:
+    """The table's damper in the testbed and in the reference world is surface.damping_Ns_m
+    whatever the virtual mass m: the damping ratio a body sees, c / (2 sqrt(K M)), falls
+    as its mass M grows (a physical table does not know the virtual mass)."""
+    base = config.load("astro_landing")
+    cfg = with_values(base, {"controller.m": [m_kg, m_kg, m_kg, 0.5, 0.5, 0.5]})
+    body = emulated_body(cfg)
+    tb = mjcf.testbed_model(cfg)
+    ref = mjcf.reference_model(cfg, body.extra_mass_kg, body.extra_inertia_diag)
+    for model in (tb, ref):
+        _, dof = _slide(model)
+        assert model.dof_damping[dof] == pytest.approx(535.0)
+    zeta = surface.damping_ratio_for(cfg, body.mass_kg)
+    assert zeta == pytest.approx(535.0 / (2 * np.sqrt(1e4 * (4.62 + m_kg))), rel=1e-3)
 
 
 def _drop_on_reference(extra_kg: float, v_in: float = 0.1) -> tuple[float, float, float]:

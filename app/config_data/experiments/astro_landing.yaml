@@ -7,7 +7,8 @@ experiment:
   landing_velocity_m_s: 0.13
 surface:                       # a softer, damped mat: reference rebound ~0.07 m/s (Fig. 8)
   stiffness_N_m: 10000.0
-  damping_ratio: 0.7
+  damping_Ns_m: 535.0          # zeta = c / (2 sqrt(K M)) = 0.7 for the 14.62 kg emulated body:
+                               # reference rebound 0.071 m/s from 0.13 m/s (e = 0.548)
 controller:
   K: [0, 0, 0, 0, 0, 0]
   C: [0, 0, 0, 0, 0, 0]

@@ -11,7 +11,8 @@ robot:
 surface:
   stiffness_N_m: 3000.0        # an elastic pad (assumption)
   top_mass_kg: 0.1             # a light plate on it (assumption)
-  damping_ratio: 0.05          # of the 12 kg emulated probe: e = 0.855 ideal
+  damping_Ns_m: 19.0           # zeta = c / (2 sqrt(K M)) = 0.05 for the 12 kg emulated probe:
+                               # e = 0.855 ideal
 controller:
   K: [0, 0, 0, 0, 0, 0]
   C: [0, 0, 0, 0, 0, 0]
