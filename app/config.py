@@ -406,7 +406,12 @@ class CompensationConfig(_Model):
     ) = None
     """Payload centre of mass in the sensor frame S [m]; None: from the robot model."""
     inertial: bool = False
-    """Add m_payload * commanded acceleration back to the wrench (optional)."""
+    """Add the payload's inertial force back to the wrench, from the arm's measured
+    acceleration at the instant of the wrench sample (app.control.inertial); the emulated
+    mass is then m itself, also below the robot's own mass (app.control.mass_stability)."""
+    accel_window_cycles: Annotated[int, Field(ge=1, le=50)] = 1
+    """The measured acceleration is the velocity difference over this many cycles
+    (more: less noise; aligned with the sample while <= 2 sensor-delay cycles + 1)."""
 
 
 class DelayCompensationConfig(_Model):

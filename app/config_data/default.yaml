@@ -93,7 +93,8 @@ controller:                   # eq. (1): m dv/dt = q - K dx - C v, per axis (x y
     tare_at_start: true
     payload_mass_kg: null     # null: from the robot model
     payload_com_S_m: null     # null: from the robot model
-    inertial: false
+    inertial: false           # add the payload's inertial force back (measured arm acceleration)
+    accel_window_cycles: 1    # its velocity difference over this many cycles
   command_latency_s: 0.001    # controller -> servo (assumption)
   ramp_time_s: 0.5            # live parameter changes ramp over this time
   delay_compensation:

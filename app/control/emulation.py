@@ -32,6 +32,7 @@ from app.control.virtual_body import (
     Mode,
     PassivityReading,
     VirtualBody,
+    checked_mass_bound,
 )
 from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
 from app.maths.se3 import SE3
@@ -91,7 +92,8 @@ class EmulationController:
             params, self.dt, cfg.controller.discretization, rotation=cfg.controller.rotation
         )
         inputs = AdmittanceInput(cfg, self.payload, params.m)
-        self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s)
+        bound = checked_mass_bound(cfg, self.payload.mass_kg)
+        self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
         self._last_seq = -1
         self._age = 0

@@ -70,13 +70,18 @@ class Tracker:
     def from_config(cls, cfg: Config, T_F_B: SE3) -> Tracker:
         """Gain and lead from ``arm.ik`` (lead None: the loop delay, capped, when no delay
         compensator runs; 0 with one, which owns the delay)."""
+        ik = DifferentialIK.from_config(cfg.arm)
+        return cls(ik, T_F_B, cfg.loop.dt, cfg.arm.ik.position_gain_1_s, cls.lead_of(cfg))
+
+    @staticmethod
+    def lead_of(cfg: Config) -> float:
+        """The feed-forward lead [s] of this configuration (see :meth:`from_config`)."""
         lead_s = cfg.arm.ik.velocity_lead_s
         if lead_s is None:
             loop_delay_s = cfg.sensor.delay_s + cfg.controller.command_latency_s
             off = cfg.controller.delay_compensation.mode == "off"
             lead_s = min(loop_delay_s, AUTO_LEAD_MAX_S) if off else 0.0
-        ik = DifferentialIK.from_config(cfg.arm)
-        return cls(ik, T_F_B, cfg.loop.dt, cfg.arm.ik.position_gain_1_s, lead_s)
+        return lead_s
 
     def track(self, q: np.ndarray, frames: ArmFrames, virtual: VirtualStep, T_W_B: SE3) -> Tracking:
         """Twist and joint velocities that bring B (measured T_W_B) onto the virtual body.

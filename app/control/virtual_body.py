@@ -13,7 +13,9 @@ Each cycle :class:`VirtualBody` moves by one step in one of three modes:
           + w_{inertial} - m_e g\,\hat z
 
 (passivity controller or force predictor over the loop delay, experiment inputs such as
-force pulses, the payload's inertial force when enabled, the emulated weight).
+force pulses, the payload's inertial force when enabled, the emulated weight). The
+inertial force is the payload's at the instant of the wrench it is added to, from the
+arm's measured motion (:mod:`app.control.inertial`).
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ from app.control.admittance import (
     ramp_params,
 )
 from app.control.delay_compensation import ForcePredictor, PassivityController, tip_velocity_W
-from app.control.wrench import PayloadModel, inertial_wrench_W
+from app.control.inertial import InertialCompensation
+from app.control.mass_stability import MassBound, check_masses, mass_bound
+from app.control.wrench import PayloadModel
 from app.maths import rotations as rot
 from app.maths.se3 import SE3
 from app.model.emulated import emulated_body
@@ -120,7 +124,19 @@ class AdmittanceInput:
             else None
         )
         """Contact-force predictor over the loop delay (mode 'predictor')."""
-        self.inertial = cfg.controller.compensation.inertial
+        comp = cfg.controller.compensation
+        self.inertial = (
+            InertialCompensation(
+                self.dt,
+                payload.mass_kg,
+                # the predictor's output carries the payload's inertial force of now
+                0 if self.predictor is not None else int(round(cfg.sensor.delay_s / self.dt)),
+                comp.accel_window_cycles,
+            )
+            if comp.inertial
+            else None
+        )
+        """The payload's inertial wrench added back (compensation.inertial)."""
         self.payload_mass_kg = payload.mass_kg
         self.com_S = payload.com_S
         self.emulated_mass_kg = emulated_body(cfg).mass_kg
@@ -134,6 +150,8 @@ class AdmittanceInput:
         self.pc.reset(model_energy_J, self.delay_steps)
         if self.predictor is not None:
             self.predictor.reset()
+        if self.inertial is not None:
+            self.inertial.reset()
 
     def wrench(
         self,
@@ -145,7 +163,7 @@ class AdmittanceInput:
         """(q (6,) [N, N m] at the virtual origin in W, the observer readout).
 
         virtual: the body before this step (its twist pairs with the wrench in the
-        observer; its last acceleration gives the payload's inertial term).
+        observer).
         """
         w_pc = self.pc.step(wrench_B_W, virtual.twist_W, model_energy_J)
         reading = PassivityReading(
@@ -156,12 +174,19 @@ class AdmittanceInput:
         if self.predictor is not None:
             v_tip = tip_velocity_W(arm.frames, p_W_B, arm.qd_rad_s)
             q_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W) + self.external_W
-        if self.inertial:
+        if self.inertial is not None:
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
-            a = virtual.accel_W
-            q_in = q_in + inertial_wrench_W(self.payload_mass_kg, com_rel, a[:3], a[3:])
+            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel)
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
+
+
+def checked_mass_bound(cfg: Config, payload_mass_kg: float) -> MassBound:
+    """The configuration's mass bound, its ``controller.m`` checked against it (a
+    ConfigError names the axis and the bound)."""
+    bound = mass_bound(cfg, payload_mass_kg)
+    check_masses(bound, cfg.controller.m)
+    return bound
 
 
 class VirtualBody:
@@ -172,9 +197,12 @@ class VirtualBody:
         admittance: AdmittanceController,
         inputs: AdmittanceInput,
         ramp_time_s: float,
+        bound: MassBound | None = None,
     ) -> None:
-        """ramp_time_s: default duration of a live parameter ramp [s]."""
+        """ramp_time_s: default duration of a live parameter ramp [s]. bound: the least
+        stable translational mass (:mod:`app.control.mass_stability`); None: unchecked."""
         self.admittance = admittance
+        self.bound = bound
         self.inputs = inputs
         self.dt = admittance.dt
         self.ramp_time_s = ramp_time_s
@@ -222,6 +250,8 @@ class VirtualBody:
     def set_params(self, params: AdmittanceParams, ramp_time_s: float | None = None) -> None:
         """Change m, K, C: validated now (a refusal raises ControllerError), ramped after."""
         check_stable(params, self.dt, self.admittance.discretization)
+        if self.bound is not None:
+            check_masses(self.bound, params.m, live=True)
         ramp_s = self.ramp_time_s if ramp_time_s is None else ramp_time_s
         n = max(int(round(ramp_s / self.dt)), 1)
         self._ramp = (self.admittance.params, params, 0, n)

@@ -4,8 +4,16 @@ Without inertial compensation the sensor reads the contact wrench minus the payl
 inertial force, so eq. (1) with virtual mass m makes the payload behave as a free body of
 mass ``m + m_payload`` (and inertia ``I_v + I_payload`` about B for the rotational axes).
 With (translational) inertial compensation the payload's inertia is added back and the
-emulated mass is ``m`` itself. The reference world reproduces exactly that body: the real
-robot plus an extra welded mass at B.
+emulated mass is ``m`` itself, above or below the robot's own. The reference world
+reproduces that body: the real robot plus an extra point mass ``m - m_payload`` at B's
+origin, negative when ``m`` is below the robot's mass. The reference world then takes it
+off the robot's base body (:func:`app.model.mjcf.payload.add_virtual_mass`): the same
+geometry, limbs and joints, a base of lighter material (mass and inertia about its CoM
+scaled alike, :func:`lightened`). That is the body the controller emulates in translation:
+the compensation adds back the whole payload's inertial force from the base's acceleration,
+so the limbs' own motion stays real and eq. (1) gives the base ``m - m_limbs``. In rotation
+it is an approximation (the emulation takes the mass off at the payload's CoM, the reference
+at the base's).
 """
 
 from __future__ import annotations
@@ -15,14 +23,20 @@ from typing import NamedTuple
 import numpy as np
 
 from app.config import Config
+from app.errors import ConfigError
+from app.model import astro
 from app.model.astro import payload_properties
+
+BASE_MASS_FLOOR = 0.05
+"""Least fraction of the base body's mass the reference world keeps when it takes mass off
+(a base of nearly zero mass under its stiff limbs needs ever smaller time steps)."""
 
 
 class EmulatedBody(NamedTuple):
     mass_kg: float
     """Total mass the emulation makes the robot have [kg]."""
     extra_mass_kg: float
-    """Mass the reference world adds at B to the real robot [kg]."""
+    """Point mass the reference world adds at B to the real robot [kg] (< 0: removes)."""
     extra_inertia_diag: np.ndarray
     """(3,) inertia the reference world adds at B [kg m^2]."""
     payload_mass_kg: float
@@ -35,9 +49,18 @@ def emulated_body(cfg: Config) -> EmulatedBody:
     m = np.asarray(cfg.controller.m, dtype=float)
     m_trans = float(m[2])  # the reference body has one mass: take the vertical axis
     if cfg.controller.compensation.inertial:
-        extra = max(m_trans - props.mass_kg, 0.0)
+        extra = m_trans - props.mass_kg
     else:
         extra = m_trans
+    if extra < 0.0:
+        floor = reference_mass_floor_kg(cfg)
+        if m_trans < floor:
+            raise ConfigError(
+                f"controller.m[2] = {m_trans:g} kg: the reference world cannot represent a "
+                f"body this light; it would take {-extra:g} kg off the robot's "
+                f"{props.mass_kg:.3g} kg, but keeps its limbs and {BASE_MASS_FLOOR:.0%} of "
+                f"its base: m >= {floor:.3g} kg (or set experiment.reference: false)"
+            )
     return EmulatedBody(
         mass_kg=props.mass_kg + extra,
         extra_mass_kg=extra,
@@ -52,9 +75,39 @@ def emulated_com_velocity(
     r"""Velocity of the whole emulated body's centre of mass [m/s], (..., 3).
 
     :math:`(m_p v_{CoM,p} + m_x v_B) / M`: the real payload plus the extra (virtual) mass
-    at B. In free flight it is constant even while the limbs ring against the base, and
+    at B (``m_x < 0`` when the virtual mass is below the robot's). In free flight it is
+    constant even while the limbs ring against the base, and
     :math:`M \Delta v` equals the contact impulse, so restitution measured on it does not
     depend on when the limbs let go.
     """
     m_p, m_x = body.payload_mass_kg, body.extra_mass_kg
     return (m_p * np.asarray(vcom_payload_W) + m_x * np.asarray(v_B_W)) / (m_p + m_x)
+
+
+def base_part(cfg: Config) -> astro.RigidPart:
+    """The robot's base body B (the part the reference world lightens): ASTRO's body, or
+    the whole rigid probe."""
+    if cfg.robot.payload == "probe":
+        p = astro.combine(astro.probe_parts(cfg.robot))
+        return astro.RigidPart("probe", p.mass_kg, p.com_B, p.inertia_com)
+    return astro.Astro(cfg.robot).parts()[0]
+
+
+def lightened(base_mass_kg: float, removed_kg: float) -> float:
+    """Scale of the base body's mass and inertia (about its CoM, which stays) once
+    ``removed_kg`` is taken off it: the same shape of lighter material. Raises ConfigError
+    below :data:`BASE_MASS_FLOOR` of its mass."""
+    scale = 1.0 - removed_kg / base_mass_kg
+    if not scale >= BASE_MASS_FLOOR:
+        raise ConfigError(
+            f"taking {removed_kg:g} kg off the robot's {base_mass_kg:g} kg base leaves less "
+            f"than {BASE_MASS_FLOOR:.0%} of it"
+        )
+    return scale
+
+
+def reference_mass_floor_kg(cfg: Config) -> float:
+    """Least virtual mass [kg] the reference world can give the robot: its limbs and
+    :data:`BASE_MASS_FLOOR` of its base (:func:`lightened`)."""
+    base = base_part(cfg)
+    return payload_properties(cfg.robot).mass_kg - base.mass_kg * (1.0 - BASE_MASS_FLOOR)

@@ -1,9 +1,11 @@
 """The reference world: the robot truly free-floating in the emulated gravity (MuJoCo).
 
 Same robot, table, time step and contact parameters as the testbed, but no arm and no
-sensor: B is on a free joint, gravity is ``controller.gravity.g_m_s2``. An extra mass welded
-at B's origin stands for the emulator's virtual mass (the caller picks it, e.g. virtual
-mass minus the robot's own). :func:`read_body_truth` is shared with the testbed.
+sensor: B is on a free joint, gravity is ``controller.gravity.g_m_s2``. An extra point mass
+at B's origin stands for the emulator's virtual mass (the caller picks it: virtual mass minus
+the robot's own, :func:`app.model.emulated.emulated_body`); a negative one is taken off the
+robot's base, so the world's robot has the virtual mass m itself.
+:func:`read_body_truth` is shared with the testbed.
 """
 
 from __future__ import annotations
@@ -17,7 +19,11 @@ from app.config import Config
 from app.errors import EmulatorError
 from app.maths.rotations import quat_to_matrix
 from app.model import mjcf
+from app.model.astro import payload_properties
 from app.types.telemetry import BodyTruth
+
+EXTRA_MASS_TOL_KG = 1e-9
+"""Below this the compiled robot's mass equals the model's (rounding): no extra mass."""
 
 
 @dataclass(frozen=True)
@@ -31,8 +37,8 @@ class RobotIds:
     limb_qpos: np.ndarray
     """(n_limbs * 3,) qpos addresses of the limb joints."""
     limb_dofs: np.ndarray
-    extra_body: int
-    """Body id of the welded virtual mass, -1 if none."""
+    extra_mass_kg: float
+    """Point mass at B's origin added to the robot (< 0: taken off its base) [kg]."""
 
     @staticmethod
     def of(model: mujoco.MjModel, cfg: Config) -> RobotIds:
@@ -42,14 +48,15 @@ class RobotIds:
         if cfg.robot.payload == "astro":
             for i in range(cfg.robot.limbs.count):
                 joints += [model.joint(f"limb{i + 1}_{n}").id for n in ("yaw", "pitch", "knee")]
-        extra = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "virtual_mass")
+        base = model.body("astro_base").id
+        extra = float(model.body_subtreemass[base]) - payload_properties(cfg.robot).mass_kg
         return RobotIds(
-            base_body=model.body("astro_base").id,
+            base_body=base,
             foot_geoms=np.array(feet, dtype=int),
             table_geom=model.geom("table").id,
             limb_qpos=np.array([model.jnt_qposadr[j] for j in joints], dtype=int),
             limb_dofs=np.array([model.jnt_dofadr[j] for j in joints], dtype=int),
-            extra_body=extra,
+            extra_mass_kg=extra if abs(extra) > EXTRA_MASS_TOL_KG else 0.0,
         )
 
 
@@ -76,7 +83,9 @@ def read_body_truth(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -
     """Ground truth of the robot at the current qpos/qvel (contact forces: last step).
 
     Recomputes kinematics, com and subtree velocities (cheap; mj_step refreshes them anyway).
-    The com excludes the reference world's welded virtual mass.
+    The com is the real robot's: the reference world's extra point mass at B is taken out
+    (or, when it was taken off the base, put back), so ``emulated_com_velocity`` applies
+    to the testbed and the reference alike.
     """
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
@@ -87,9 +96,9 @@ def read_body_truth(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -
     mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY, b, vel6, 0)
     mass = model.body_subtreemass[b]
     com, vcom = data.subtree_com[b].copy(), data.subtree_linvel[b].copy()
-    if ids.extra_body >= 0:
-        m_e = model.body_mass[ids.extra_body]
-        com = (mass * com - m_e * data.xipos[ids.extra_body]) / (mass - m_e)
+    m_e = ids.extra_mass_kg
+    if m_e != 0.0:
+        com = (mass * com - m_e * data.xpos[b]) / (mass - m_e)
         vcom = (mass * vcom - m_e * vel6[3:]) / (mass - m_e)
     return BodyTruth(
         p_B_W=data.xpos[b].copy(),

@@ -10,6 +10,7 @@ from app import config
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.emulation import EmulationController
 from app.control.virtual_body import AdmittanceInput, ArmMeasurement, VirtualBody, VirtualStep
+from app.control.wrench import inertial_wrench_W
 from app.maths.rotations import quat_exp, quat_mul
 from app.maths.se3 import SE3
 from app.model.emulated import emulated_body
@@ -130,18 +131,27 @@ def test_input_wrench_adds_external_and_emulated_weight() -> None:
     assert reading.beta_1_s == 0.0
 
 
-def test_input_wrench_inertial_term_adds_payload_inertia() -> None:
-    """With inertial compensation, the last virtual acceleration a adds m_payload a to q."""
-    cfg = _cfg("controller.compensation.inertial=true")
+def test_input_wrench_inertial_term_is_the_measured_arm_acceleration() -> None:
+    """With inertial compensation q gains m_payload times the arm's measured acceleration
+    (J qd differenced), not the virtual body's own acceleration."""
+    cfg = _cfg("controller.compensation.inertial=true", "sensor.delay_s=0")
     vb = _body(cfg)
     vb.hold(T_START)
-    a = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    arm0 = _arm(cfg)
     still = vb.state
-    moving = VirtualStep(still.p_W, still.quat_W, still.twist_W, still.dx, a, None)
-    q0, _ = vb.inputs.wrench(np.zeros(6), still, 0.0, _arm(cfg))
-    q1, _ = vb.inputs.wrench(np.zeros(6), moving, 0.0, _arm(cfg))
-    m_p = EmulationController.payload_model(cfg).mass_kg
-    np.testing.assert_allclose((q1 - q0)[:3], m_p * a[:3], atol=1e-12)
+    a_virtual = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])
+    moving = VirtualStep(still.p_W, still.quat_W, still.twist_W, still.dx, a_virtual, None)
+    q0, _ = vb.inputs.wrench(np.zeros(6), moving, 0.0, arm0)
+    qd = np.array([0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0])  # joint 4 speeds up in one cycle
+    arm1 = ArmMeasurement(arm0.frames, arm0.poses, qd)
+    q1, _ = vb.inputs.wrench(np.zeros(6), moving, 0.0, arm1)
+    p_B = arm0.poses.T_W_B.p
+    a_tip = PA10Kinematics.jacobian_from_chain(arm0.frames, p_B) @ qd / DT
+    payload = EmulationController.payload_model(cfg)
+    com_rel = arm0.poses.T_W_S.apply(payload.com_S) - p_B
+    expected = inertial_wrench_W(payload.mass_kg, com_rel, a_tip[:3], a_tip[3:])
+    np.testing.assert_allclose(q1 - q0, expected, atol=1e-9)
+    assert abs(expected[2] - payload.mass_kg * a_virtual[2]) > 1.0
 
 
 def test_passivity_mode_damps_an_energy_surplus() -> None:

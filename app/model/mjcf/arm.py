@@ -29,6 +29,7 @@ from app.config import Config
 from app.maths.rotations import matrix_to_quat, rot_x, rot_z
 from app.model import astro
 from app.model.mjcf.common import GEOM, add_marker, add_shape, set_inertial
+from app.model.servo import servo_natural_frequency
 
 ARM_LINK_RADII_M = (0.09, 0.085, 0.075, 0.07, 0.06, 0.055, 0.045)
 """Radii of the arm link capsules, for plausible inertias [m] (assumption)."""
@@ -107,16 +108,6 @@ def add_servos(spec: mujoco.MjSpec, cfg: Config) -> None:
         act.set_to_intvelocity(kp=1.0)
         act.actrange = [-lim[j], lim[j]]
     spec.add_key(name="home", act=list(np.radians(cfg.arm.home_deg)))
-
-
-def servo_natural_frequency(cfg: Config) -> float:
-    r"""Natural frequency :math:`\omega_n` [rad/s] giving the closed loop
-    :math:`H(s) = (2\zeta\omega_n s + \omega_n^2)/(s^2 + 2\zeta\omega_n s + \omega_n^2)` its -3 dB
-    point at ``arm.servo.bandwidth_hz``: :math:`|H(j\Omega)|^2 = 1/2` at
-    :math:`x = \Omega^2/\omega_n^2 = 1 + 2\zeta^2 + \sqrt{(1 + 2\zeta^2)^2 + 1}`."""
-    zeta = cfg.arm.servo.damping_ratio
-    x = 1.0 + 2.0 * zeta**2 + np.sqrt((1.0 + 2.0 * zeta**2) ** 2 + 1.0)
-    return 2.0 * np.pi * cfg.arm.servo.bandwidth_hz / np.sqrt(x)
 
 
 def servo_gains(cfg: Config, inertia_kgm2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -135,11 +135,19 @@ def add_payload(
 
 def add_virtual_mass(base: mujoco.MjsBody, mass_kg: float, inertia_diag: np.ndarray) -> None:
     """Body ``virtual_mass`` welded at B's origin: mass [kg], diagonal inertia in B
-    [kg m^2] (nothing when both are zero)."""
+    [kg m^2] (nothing when both are zero). A negative mass is taken off the base body
+    itself: the same shape of lighter material (mass and inertia about its CoM scaled
+    alike, :func:`app.model.emulated.lightened`), the inertia still welded."""
     inertia = np.asarray(inertia_diag, dtype=float)
+    if mass_kg < 0:
+        from app.model.emulated import lightened
+
+        scale = lightened(float(base.mass), -mass_kg)
+        base.mass = float(base.mass) * scale
+        base.fullinertia = [float(x) * scale for x in base.fullinertia]
     if mass_kg > 0 or np.any(inertia > 0):
         extra = base.add_body(name="virtual_mass")
         extra.explicitinertial = True
-        extra.mass = float(mass_kg)
+        extra.mass = max(float(mass_kg), 0.0)
         extra.ipos = np.zeros(3)
         extra.inertia = inertia

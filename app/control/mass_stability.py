@@ -1,0 +1,263 @@
+r"""How light a virtual mass the admittance loop can emulate: the inertial-feedback bound.
+
+The F/T sensor reads the payload's own inertial force, ``-m_p a_arm``, ``D`` cycles late;
+whatever part of it the compensation does not cancel is fed back into eq. (1). Per
+translational axis, in free flight, with the virtual acceleration :math:`a_v(k) = q(k)/m`:
+
+.. math:: m\,a_v = -m_p\, z^{-D} a_{arm} + c,\qquad a_{arm} = P(z)\, a_v
+
+so the closed loop is stable iff every root of :math:`m + m_p Q(z) = 0` lies inside the unit
+circle, with the residual :math:`Q` of the compensation scheme:
+
+- ``none`` (``compensation.inertial: false``): :math:`Q = z^{-D} P`;
+- ``virtual`` (the former scheme, the virtual body's last acceleration added back):
+  :math:`Q = z^{-D} P - z^{-1}`;
+- ``measured`` (:mod:`app.control.inertial`): :math:`Q = P\,(z^{-D} - z^{-l} F_e S_w)`,
+  the measured acceleration (moving difference over ``w`` cycles, :math:`S_w`, taken
+  :math:`l = \max(D - \lfloor (w-1)/2 \rfloor, 0)` cycles back, behind a first-order
+  velocity-estimate lag :math:`F_e`) against the one the sensor saw.
+
+:math:`P` is the arm's tracking of the virtual body (:mod:`app.control.tracking`): the
+command :math:`u = v_v^+ + t_{lead} a_v + k (x_v^+ - x_{arm})` goes out ``L`` cycles late
+(``controller.command_latency_s``) to the joint servo
+:math:`H(s) = (2\zeta\omega_n s + \omega_n^2)/(s^2 + 2\zeta\omega_n s + \omega_n^2)`
+(``arm.servo``, :func:`app.model.servo.servo_natural_frequency`) in series with an optional
+first-order velocity lag :math:`1/(\tau s + 1)` (``arm.servo.velocity_time_constant_s``
+where the config has it), held over each cycle (zero-order hold). The virtual body steps
+exactly (:math:`v^+ = v + a\,dt`, :math:`x^+ = x + (v + v^+)dt/2`).
+
+The bound in the mass ratio :math:`r = m/m_p` is the largest r with a root on or outside
+the unit circle (root locus in r, found on a log grid and refined by bisection,
+:func:`ratio_bound`). Closed forms it must reproduce: with an ideal arm
+(:math:`P = z^{-N}`) and no compensation the roots are :math:`|z| = r^{-1/N}`, stable iff
+:math:`m > m_p`; with the ``virtual`` scheme and :math:`N = 2`, :math:`r z^2 - z + 1 = 0`,
+stable iff :math:`m > m_p`. This is the inertia-ratio condition of force-feedback
+hardware-in-the-loop emulation (F. Aghili, "Hardware-in-the-loop simulation of robots
+interacting with their environment", and Aghili & Namvar, "Scaling inertia properties of a
+manipulator payload for 0-g emulation of spacecraft", IJRR 28(7), 2009: below the physical
+inertia the loop needs what the sensor cannot give without delay), here for the discrete
+loop with its delays. Only free flight is modelled: in contact the table adds a
+(stabilising) spring, and the delayed contact force is the delay compensation's business.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy import signal
+
+from app.config import Config
+from app.errors import ConfigError, ControllerError
+from app.model.servo import servo_natural_frequency
+
+Scheme = Literal["none", "virtual", "measured"]
+Poly = np.ndarray
+"""Polynomial coefficients in z, highest power first."""
+RATIO_GRID = np.geomspace(1e-3, 1e2, 161)
+"""Mass ratios m/m_p scanned for the last unstable one [-]."""
+BISECTIONS = 40
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """The inertial-feedback loop of one translational axis (module docstring)."""
+
+    dt: float
+    """Control period [s]."""
+    sensor_delay_cycles: int
+    """D: age of a wrench sample [cycles]."""
+    command_latency_cycles: int
+    """L: command to servo [cycles]."""
+    servo_omega_n_rad_s: float
+    """Natural frequency of the joint servo [rad/s]."""
+    servo_zeta: float
+    """Damping ratio of the joint servo [-]."""
+    k_track_1_s: float
+    """Tracking gain onto the virtual pose [1/s]."""
+    lead_s: float
+    """Feed-forward lead on the virtual acceleration [s]."""
+    servo_lag_s: float = 0.0
+    """Extra first-order velocity lag of the servo [s] (0: none)."""
+    scheme: Scheme = "measured"
+    accel_window_cycles: int = 1
+    """w: the measured acceleration's difference window [cycles]."""
+    velocity_estimate_lag_s: float = 0.0
+    """First-order lag of the measured joint velocity behind the true one [s] (0: exact,
+    as the simulated arm reports it; an encoder interface's filter adds one)."""
+
+    @staticmethod
+    def from_config(cfg: Config, velocity_estimate_lag_s: float = 0.0) -> LoopModel:
+        """The loop of this configuration (scheme from ``controller.compensation``; the
+        lead as :class:`app.control.tracking.Tracker` picks it)."""
+        from app.control.tracking import Tracker
+
+        dt = cfg.loop.dt
+        comp = cfg.controller.compensation
+        return LoopModel(
+            dt=dt,
+            sensor_delay_cycles=int(round(cfg.sensor.delay_s / dt)),
+            command_latency_cycles=int(round(cfg.controller.command_latency_s / dt)),
+            servo_omega_n_rad_s=servo_natural_frequency(cfg),
+            servo_zeta=cfg.arm.servo.damping_ratio,
+            k_track_1_s=cfg.arm.ik.position_gain_1_s,
+            lead_s=Tracker.lead_of(cfg),
+            servo_lag_s=float(getattr(cfg.arm.servo, "velocity_time_constant_s", 0.0) or 0.0),
+            scheme="measured" if comp.inertial else "none",
+            accel_window_cycles=comp.accel_window_cycles,
+            velocity_estimate_lag_s=velocity_estimate_lag_s,
+        )
+
+
+# ---------------------------------------------------------------------- z-domain algebra
+
+
+def _zpow(n: int) -> Poly:
+    """z^n (n >= 0)."""
+    return np.r_[1.0, np.zeros(n)]
+
+
+def _add(a: tuple[Poly, Poly], b: tuple[Poly, Poly]) -> tuple[Poly, Poly]:
+    return np.polyadd(np.polymul(a[0], b[1]), np.polymul(b[0], a[1])), np.polymul(a[1], b[1])
+
+
+def _mul(a: tuple[Poly, Poly], b: tuple[Poly, Poly]) -> tuple[Poly, Poly]:
+    return np.polymul(a[0], b[0]), np.polymul(a[1], b[1])
+
+
+def _delay(n: int) -> tuple[Poly, Poly]:
+    """z^{-n}."""
+    return np.array([1.0]), _zpow(n)
+
+
+def _servo_zoh(model: LoopModel) -> tuple[Poly, Poly, Poly]:
+    """(Nv, Nx, Dv): velocity Nv/Dv and position Nx/((z-1) Dv) of the servo's ZOH response."""
+    w, zeta = model.servo_omega_n_rad_s, model.servo_zeta
+    num, den = np.array([2 * zeta * w, w * w]), np.array([1.0, 2 * zeta * w, w * w])
+    if model.servo_lag_s > 0:
+        den = np.polymul(den, [model.servo_lag_s, 1.0])
+    nv, dv, _ = signal.cont2discrete((num, den), model.dt, method="zoh")
+    nx, dx, _ = signal.cont2discrete((num, np.r_[den, 0.0]), model.dt, method="zoh")
+    dx_red, rem = np.polydiv(dx, [1.0, -1.0])  # the integrator's pole at z = 1
+    if not (np.allclose(rem, 0.0, atol=1e-9) and np.allclose(dx_red, dv, atol=1e-9)):
+        raise ValueError("the servo's position response is not its velocity's integral")
+    return np.ravel(nv), np.ravel(nx), dv
+
+
+def arm_response(model: LoopModel) -> tuple[Poly, Poly]:
+    r"""P(z) = a_arm / a_v, (num, den): the arm's acceleration per unit virtual acceleration.
+
+    With :math:`G_v = N_v/(D_v z^L)`, :math:`G_x = N_x/((z-1) D_v z^L)` and the command
+    :math:`u (1 + k G_x) = (dt\,z/(z-1) + t_{lead} + k\,dt^2 z(z+1)/(2(z-1)^2))\,a_v`, the
+    pole at z = 1 cancels against :math:`a_{arm} = (z-1)/(z\,dt)\,G_v u`.
+    """
+    nv, nx, dv = _servo_zoh(model)
+    dt, k, lead = model.dt, model.k_track_1_s, model.lead_s
+    dvl = np.polymul(dv, _zpow(model.command_latency_cycles))
+    zm1 = np.array([1.0, -1.0])
+    # u numerator times (z-1)^2: dt z (z-1) + lead (z-1)^2 + k dt^2 z (z+1) / 2
+    cmd = np.polyadd(
+        np.polyadd(dt * np.polymul([1.0, 0.0], zm1), lead * np.polymul(zm1, zm1)),
+        0.5 * k * dt * dt * np.array([1.0, 1.0, 0.0]),
+    )
+    # (1 + k Gx) (z-1)^2 = (z-1) [ (z-1) dvl + k nx ] / dvl
+    loop = np.polyadd(np.polymul(zm1, dvl), k * nx)
+    num = np.polymul(nv, cmd)  # u = cmd dvl / ((z-1) loop); a = (z-1)/(z dt) nv/dvl u
+    den = dt * np.polymul([1.0, 0.0], loop)
+    return num, den
+
+
+def residual(model: LoopModel) -> tuple[Poly, Poly]:
+    """Q(z) of the module docstring, (num, den)."""
+    P = arm_response(model)
+    D = model.sensor_delay_cycles
+    sensed = _mul(_delay(D), P)
+    if model.scheme == "none":
+        return sensed
+    if model.scheme == "virtual":
+        minus_prev = (np.array([-1.0]), _zpow(1))
+        return _add(sensed, minus_prev)
+    w = model.accel_window_cycles
+    lag = max(D - (w - 1) // 2, 0)
+    window = (np.ones(w) / w, _zpow(w - 1))  # (1 + z^-1 + ... + z^-(w-1)) / w
+    est: tuple[Poly, Poly] = _mul(_delay(lag), window)
+    if model.velocity_estimate_lag_s > 0:
+        alpha = math.exp(-model.dt / model.velocity_estimate_lag_s)
+        est = _mul(est, (np.array([1.0 - alpha, 0.0]), np.array([1.0, -alpha])))
+    measured = _mul(est, P)
+    return _add(sensed, (-measured[0], measured[1]))
+
+
+# ---------------------------------------------------------------------- the bound
+
+
+def spectral_radius(q: tuple[Poly, Poly], ratio: float) -> float:
+    """Largest |root| of r den + num = 0, i.e. of m + m_p Q = 0 at r = m / m_p."""
+    num, den = q
+    poly = np.polyadd(ratio * den, num)
+    poly = np.trim_zeros(poly, "f")
+    return float(np.max(np.abs(np.roots(poly)))) if len(poly) > 1 else 0.0
+
+
+def ratio_bound(q: tuple[Poly, Poly]) -> float:
+    """Least stable mass ratio m/m_p: above it every root is inside the unit circle (0 when
+    the whole grid down to 1e-3 is stable)."""
+    rho = np.array([spectral_radius(q, r) for r in RATIO_GRID])
+    bad = np.flatnonzero(rho >= 1.0)
+    if bad.size == 0:
+        return 0.0
+    i = int(bad[-1])
+    if i == len(RATIO_GRID) - 1:
+        return math.inf
+    lo, hi = float(RATIO_GRID[i]), float(RATIO_GRID[i + 1])
+    for _ in range(BISECTIONS):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if spectral_radius(q, mid) >= 1.0 else (lo, mid)
+    return hi
+
+
+@dataclass(frozen=True)
+class MassBound:
+    """The bound of one configuration."""
+
+    ratio: float
+    """Least stable m / m_p [-]."""
+    payload_mass_kg: float
+    """m_p [kg]."""
+    model: LoopModel
+
+    @property
+    def mass_kg(self) -> float:
+        """Least stable virtual mass [kg]."""
+        return self.ratio * self.payload_mass_kg
+
+    def reason(self, m_kg: float, axis: int) -> str | None:
+        """Why ``controller.m[axis] = m_kg`` is refused, or None when it is stable."""
+        if m_kg > self.mass_kg:
+            return None
+        mdl = self.model
+        return (
+            f"controller.m[{axis}] = {m_kg:g} kg is unstable: the loop needs m > "
+            f"{self.mass_kg:.3g} kg ({self.ratio:.3g} x the payload's {self.payload_mass_kg:.3g}"
+            f" kg) with inertial compensation '{mdl.scheme}', {mdl.sensor_delay_cycles} + "
+            f"{mdl.command_latency_cycles} cycles of sensor delay + command latency and a "
+            f"{mdl.servo_omega_n_rad_s / (2 * math.pi):.3g} Hz servo "
+            "(app.control.mass_stability)"
+        )
+
+
+def mass_bound(cfg: Config, payload_mass_kg: float) -> MassBound:
+    """The bound on the translational virtual mass of this configuration."""
+    model = LoopModel.from_config(cfg)
+    return MassBound(ratio_bound(residual(model)), payload_mass_kg, model)
+
+
+def check_masses(bound: MassBound, m: np.ndarray | list[float], live: bool = False) -> None:
+    """Refuse translational masses m[0:3] at or below the bound: ConfigError (a config,
+    exit 2) or, live, ControllerError (the console's slider)."""
+    for axis in range(3):
+        why = bound.reason(float(m[axis]), axis)
+        if why is not None:
+            raise (ControllerError if live else ConfigError)(why)
