@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from app.config import Config, with_values
+from app.errors import ConfigError
 from app.model import astro
+from app.model.emulated import emulated_body, emulated_com_velocity, reference_mass_floor_kg
 from app.model.start_pose import default_start
 from app.sim.reference import ReferenceWorld
 
@@ -88,3 +90,50 @@ def test_step_rejects_partial_physics_steps():
     world = _world(Config())
     with pytest.raises(EmulatorError, match="multiple of the physics step"):
         world.step(0.0007)
+
+
+def _emulating(m_kg: float, inertial: bool = True) -> Config:
+    m = [m_kg, m_kg, m_kg, 0.5, 0.5, 0.5]
+    return with_values(Config(), {"controller.m": m, "controller.compensation.inertial": inertial})
+
+
+@pytest.mark.parametrize("ratio", [2.0, 1.0, 0.75, 0.5])
+def test_reference_robot_has_the_virtual_mass(ratio: float):
+    """With inertial compensation the reference world's robot weighs m itself, also below
+    the robot's own mass (its base lightened), and its centre of mass, put through
+    emulated_com_velocity as the testbed's is, moves as the whole world's robot does."""
+    m_r = astro.payload_properties(Config().robot).mass_kg
+    cfg = _emulating(ratio * m_r)
+    body = emulated_body(cfg)
+    world = ReferenceWorld(cfg, body.extra_mass_kg, body.extra_inertia_diag)
+    assert world.model.body_subtreemass[world.ids.base_body] == pytest.approx(ratio * m_r)
+    world.reset(np.array([0.6, 0.0, 0.7]), np.array([1.0, 0, 0, 0]), np.zeros(6))
+    world.data.qvel[world.ids.limb_dofs] = 0.5  # limbs swinging: the base moves against them
+    b = world.truth()
+    v = emulated_com_velocity(body, b.vcom_W, b.twist_B_W[:3])
+    mujoco.mj_forward(world.model, world.data)
+    mujoco.mj_subtreeVel(world.model, world.data)
+    np.testing.assert_allclose(v, world.data.subtree_linvel[world.ids.base_body], atol=1e-12)
+
+
+def test_lightened_base_keeps_its_shape():
+    """Taking mass off the base scales its mass and inertia alike; its CoM stays."""
+    m_r = astro.payload_properties(Config().robot).mass_kg
+    full = ReferenceWorld(_emulating(m_r), 0.0, np.zeros(3)).model
+    cfg = _emulating(0.5 * m_r)
+    light = ReferenceWorld(cfg, emulated_body(cfg).extra_mass_kg, np.zeros(3)).model
+    b = full.body("astro_base").id
+    scale = light.body_mass[b] / full.body_mass[b]
+    assert scale == pytest.approx(1.0 - 0.5 * m_r / full.body_mass[b])
+    np.testing.assert_allclose(light.body_inertia[b], scale * full.body_inertia[b], rtol=1e-9)
+    np.testing.assert_allclose(light.body_ipos[b], full.body_ipos[b], atol=1e-15)
+
+
+def test_too_light_for_the_reference_is_refused():
+    """Below the limbs' mass plus 5 % of the base the reference cannot be built: the error
+    names controller.m[2] and the least mass."""
+    cfg = _emulating(1.0)
+    floor = reference_mass_floor_kg(cfg)
+    assert floor == pytest.approx(4.62 - 0.95 * 3.0)
+    with pytest.raises(ConfigError, match=rf"controller\.m\[2\] = 1 kg.*m >= {floor:.3g} kg"):
+        emulated_body(cfg)

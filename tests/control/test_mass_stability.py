@@ -1,0 +1,153 @@
+"""The virtual-mass stability bound: closed forms, a time-domain simulation of the loop,
+and the refusal of an unstable controller.m."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import deque
+
+import numpy as np
+import pytest
+
+from app import config
+from app.control.admittance import AdmittanceParams
+from app.control.emulation import EmulationController
+from app.control.mass_stability import LoopModel, mass_bound, ratio_bound, residual
+from app.errors import ConfigError, ControllerError
+
+M_P = 4.62  # [kg] the payload of the loop simulations
+
+
+def _cfg(*overrides: str) -> config.Config:
+    return config.load("astro_landing", list(overrides))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_ideal_arm_without_compensation_needs_the_payload_mass(n: int) -> None:
+    """P = z^-N, no compensation: m z^N + m_p = 0 has |z| = (m_p/m)^(1/N), so the bound is
+    m = m_p exactly, whatever the delay."""
+    q = (np.array([1.0]), np.r_[1.0, np.zeros(n)])
+    assert ratio_bound(q) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_ideal_arm_virtual_scheme_two_cycles() -> None:
+    """P = z^-2, the virtual body's last acceleration added back: r z^2 - z + 1 = 0, whose
+    complex roots have |z|^2 = 1/r: stable iff m > m_p."""
+    q = (np.array([-1.0, 1.0]), np.array([1.0, 0.0, 0.0]))  # z^-2 - z^-1
+    assert ratio_bound(q) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_measured_scheme_with_exact_velocities_cancels() -> None:
+    """The measured acceleration at the sample's instant cancels the inertial feedback:
+    no bound at all (the residual Q is zero)."""
+    model = LoopModel.from_config(_cfg("controller.compensation.inertial=true"))
+    num, _ = residual(model)
+    assert np.max(np.abs(num)) < 1e-12
+    assert ratio_bound(residual(model)) == 0.0
+
+
+def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
+    """|virtual acceleration| per cycle of the free-flight loop, simulated in the time
+    domain: the servo J q'' = kp (int u - q) + kv (u - q') (J = 1) integrated with RK4 in 20
+    substeps per cycle, the command and the sensor through FIFOs (independent of the
+    z-domain algebra under test)."""
+    dt, w, z = model.dt, model.servo_omega_n_rad_s, model.servo_zeta
+    kp, kv, sub = w * w, 2 * z * w, 20
+    h = dt / sub
+    D, L, win = model.sensor_delay_cycles, model.command_latency_cycles, model.accel_window_cycles
+
+    def f(s: np.ndarray, u: float) -> np.ndarray:
+        x, v, iu = s
+        return np.array([v, kp * (iu - x) + kv * (u - v), u])
+
+    arm = np.zeros(3)  # x, v, integral of u
+    x_v, v_v, a_prev = 0.0, 0.0, 0.0
+    cmds = deque([0.0] * L)
+    v_arm = deque([0.0] * (D + win + 2), maxlen=D + win + 2)
+    a_arm = deque([0.0] * (D + 1), maxlen=D + 1)
+    lag = max(D - (win - 1) // 2, 0)
+    out = []
+    for k in range(int(seconds / dt)):
+        f_s = -M_P * a_arm[0]  # the sample is D cycles old
+        if model.scheme == "virtual":
+            c = M_P * a_prev
+        elif model.scheme == "measured":
+            c = M_P * (v_arm[-1 - lag] - v_arm[-1 - lag - win]) / (win * dt)
+        else:
+            c = 0.0
+        kick = 1.0 if k == 0 else 0.0  # an impulse of 1 N s / dt at the start
+        a_v = (f_s + c + kick) / m_kg
+        v_new = v_v + a_v * dt
+        x_v += (v_v + v_new) * dt / 2
+        v_v, a_prev = v_new, a_v
+        cmds.append(v_v + model.lead_s * a_v + model.k_track_1_s * (x_v - arm[0]))
+        u = cmds.popleft()
+        v_before = arm[1]
+        for _ in range(sub):
+            k1 = f(arm, u)
+            k2 = f(arm + h / 2 * k1, u)
+            k3 = f(arm + h / 2 * k2, u)
+            k4 = f(arm + h * k3, u)
+            arm = arm + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        v_arm.append(arm[1])
+        a_arm.append((arm[1] - v_before) / dt)
+        out.append(abs(a_v))
+    return np.array(out)
+
+
+def _grows(model: LoopModel, m_kg: float) -> bool:
+    """The loop's response to a kick grows (late peak above the early one)."""
+    a = _simulate(model, m_kg, 4.0)
+    n = len(a)
+    return bool(a[3 * n // 4 :].max() > a[n // 8 : n // 4].max())
+
+
+@pytest.mark.parametrize("scheme, window", [("none", 1), ("virtual", 1), ("measured", 5)], ids=str)
+def test_bound_matches_time_domain_simulation(scheme: str, window: int) -> None:
+    """The loop simulated cycle by cycle settles 10 % above the bound and grows 10 % below
+    it, for each compensation scheme (astro_landing's delays, servo and tracking)."""
+    base = LoopModel.from_config(_cfg())
+    model = dataclasses.replace(base, scheme=scheme, accel_window_cycles=window)
+    m_min = ratio_bound(residual(model)) * M_P
+    assert m_min > 0.5
+    assert not _grows(model, 1.1 * m_min)
+    assert _grows(model, 0.9 * m_min)
+
+
+def test_former_scheme_bound_explains_the_divergence() -> None:
+    """The former compensation (the virtual body's own acceleration) is bounded between the
+    masses that held (6 kg) and diverged (4 kg) on the full testbed."""
+    model = dataclasses.replace(LoopModel.from_config(_cfg()), scheme="virtual")
+    assert 4.0 < ratio_bound(residual(model)) * M_P < 6.0
+
+
+def test_unstable_mass_is_refused_naming_the_bound() -> None:
+    """Without inertial compensation a 1 kg virtual mass is below the bound: the controller
+    refuses it at construction, naming controller.m[0] and the bound in kg."""
+    cfg = _cfg("controller.m=[1,1,1,0.5,0.5,0.5]")
+    bound = mass_bound(cfg, EmulationController.payload_model(cfg).mass_kg)
+    assert 1.0 < bound.mass_kg < 4.62
+    with pytest.raises(ConfigError, match=r"controller\.m\[0\] = 1 kg is unstable") as exc:
+        EmulationController(cfg)
+    assert f"m > {bound.mass_kg:.3g} kg" in str(exc.value)
+
+
+def test_live_mass_below_the_bound_is_refused() -> None:
+    """A live parameter change below the bound (the console's slider) raises
+    ControllerError with the bound; the one in force is kept."""
+    cfg = _cfg()
+    ctl = EmulationController(cfg)
+    p = ctl.params
+    low = AdmittanceParams(m=np.array([10.0, 10.0, 0.8, 0.5, 0.5, 0.5]), K=p.K, C=p.C)
+    with pytest.raises(ControllerError, match=r"controller\.m\[2\] = 0\.8 kg is unstable"):
+        ctl.set_params(low)
+    np.testing.assert_array_equal(ctl.params.m, p.m)
+
+
+def test_cli_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    """`mgemu run` with an unstable m exits 2 with the reason, before running."""
+    from app.cli import main
+
+    rc = main(["run", "astro_landing", "--no-log", "--set", "controller.m=[1,1,1,0.5,0.5,0.5]"])
+    assert rc == 2
+    assert "controller.m[0] = 1 kg is unstable: the loop needs m >" in capsys.readouterr().err
