@@ -33,6 +33,7 @@ from app.control.virtual_body import (
     Mode,
     PassivityReading,
     VirtualBody,
+    checked_mass_bound,
 )
 from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
 from app.maths.se3 import SE3
@@ -101,7 +102,8 @@ class EmulationController:
             params, self.dt, cfg.controller.discretization, rotation=cfg.controller.rotation
         )
         inputs = AdmittanceInput(cfg, self.payload, params.m)
-        self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s)
+        bound = checked_mass_bound(cfg, self.payload.mass_kg)
+        self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
         self.estimator = joint_estimator_from_config(cfg)
         """Joint accelerations at the F/T sample's age for the force predictor (None in

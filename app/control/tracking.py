@@ -68,15 +68,23 @@ class Tracker:
 
     @classmethod
     def from_config(cls, cfg: Config, T_F_B: SE3) -> Tracker:
-        """Gain from ``arm.ik``; a lead only in delay-compensation mode 'lead' (there
-        ``arm.ik.velocity_lead_s``, None: the loop delay capped at AUTO_LEAD_MAX_S)."""
-        lead_s = 0.0
-        if cfg.controller.delay_compensation.mode == "lead":
-            loop_delay_s = cfg.sensor.delay_s + cfg.controller.command_latency_s
-            configured = cfg.arm.ik.velocity_lead_s
-            lead_s = min(loop_delay_s, AUTO_LEAD_MAX_S) if configured is None else configured
+        """Gain from ``arm.ik``; a lead only in delay-compensation mode 'lead' (see
+        :meth:`lead_of`)."""
         ik = DifferentialIK.from_config(cfg.arm)
-        return cls(ik, T_F_B, cfg.loop.dt, cfg.arm.ik.position_gain_1_s, lead_s)
+        return cls(ik, T_F_B, cfg.loop.dt, cfg.arm.ik.position_gain_1_s, cls.lead_of(cfg))
+
+    @staticmethod
+    def lead_of(cfg: Config) -> float:
+        """The feed-forward lead [s] of this configuration: 0 unless the delay-compensation
+        mode is 'lead'; there ``arm.ik.velocity_lead_s``, None: the loop delay capped at
+        AUTO_LEAD_MAX_S."""
+        if cfg.controller.delay_compensation.mode != "lead":
+            return 0.0
+        configured = cfg.arm.ik.velocity_lead_s
+        if configured is not None:
+            return configured
+        loop_delay_s = cfg.sensor.delay_s + cfg.controller.command_latency_s
+        return min(loop_delay_s, AUTO_LEAD_MAX_S)
 
     def track(self, q: np.ndarray, frames: ArmFrames, virtual: VirtualStep, T_W_B: SE3) -> Tracking:
         """Twist and joint velocities that bring B (measured T_W_B) onto the virtual body.
