@@ -2,6 +2,7 @@
 
     mgemu run astro_landing [--set controller.C=[0,0,0.1,0,0,0]] [--out run.mcap] [--json]
     mgemu serve [--host 127.0.0.1] [--port 8080] [--rig sim|kinematic|fake-hardware|hardware]
+                [--foxglove] [--foxglove-port 8765]
     mgemu export run.mcap --csv DIR
     mgemu report run.mcap [more.mcap ...] --out DIR
     mgemu recover cut.mcap --out fixed.mcap
@@ -33,6 +34,7 @@ import numpy as np
 
 from app import config as config_mod
 from app.errors import EmulatorError
+from app.recording.live import DEFAULT_PORT as DEFAULT_FOXGLOVE_PORT
 from app.types.results import RunSummary, to_builtins
 
 log = logging.getLogger("mgemu")
@@ -329,7 +331,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if args.port is not None:
         values["console.port"] = args.port
     cfg = config_mod.load(args.experiment, args.set, values=values)
-    return serve(cfg, token=args.token, log_dir=Path(args.log_dir))
+    port = None
+    if args.foxglove or args.foxglove_port is not None:
+        port = DEFAULT_FOXGLOVE_PORT if args.foxglove_port is None else args.foxglove_port
+        if not 0 <= port <= 65535:
+            print(f"error: --foxglove-port must be 0..65535, got {port}", file=sys.stderr)
+            return 2
+    return serve(cfg, token=args.token, log_dir=Path(args.log_dir), foxglove_port=port)
 
 
 def cmd_check_bridge(args: argparse.Namespace) -> int:
@@ -383,6 +391,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rig", choices=["sim", "kinematic", "fake-hardware", "hardware"])
     s.add_argument("--token", help="operator token (default: $MGEMU_TOKEN or random)")
     s.add_argument("--log-dir", default="runs", help="where session logs go")
+    s.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also stream the live session to the Foxglove app (WebSocket on the console's "
+        f"host, port {DEFAULT_FOXGLOVE_PORT}; open ws://HOST:PORT in Foxglove)",
+    )
+    s.add_argument(
+        "--foxglove-port",
+        type=int,
+        metavar="PORT",
+        help=f"port of the Foxglove stream (implies --foxglove; default {DEFAULT_FOXGLOVE_PORT})",
+    )
     s.set_defaults(func=cmd_serve)
 
     e = sub.add_parser("export", help="export a session log to CSV")

@@ -24,6 +24,7 @@ from app.engine.messages import Command, ControlParams, Reply, Samples, Snapshot
 from app.engine.session import Session
 from app.errors import ConfigError, EmulatorError
 from app.model.mjcf import n_feet as mjcf_n_feet
+from app.recording.live import LiveSpec
 from app.types.results import ImpactMetrics, LiveImpact
 from app.types.telemetry import CycleRecord
 
@@ -53,8 +54,12 @@ def who_of(payload: dict[str, Any]) -> str:
 class Engine:
     """A session the operator can start, pause, reset, e-stop and re-parameterize."""
 
-    def __init__(self, cfg: Config, log_dir: Path, record: bool = True) -> None:
+    def __init__(
+        self, cfg: Config, log_dir: Path, record: bool = True, live: LiveSpec | None = None
+    ) -> None:
         self.base_cfg = cfg
+        self.live = live
+        """Stream every log to a Foxglove WebSocket server there (None: no)."""
         self.cfg = cfg
         self.log_dir = Path(log_dir)
         self.recording = record
@@ -89,6 +94,7 @@ class Engine:
             self.log_path,
             to_yaml(self.cfg),
             {"experiment": self.cfg.experiment.name, "rig": self.cfg.rig},
+            live=self.live,
         )
         self.logs.append(self.log_path)
 

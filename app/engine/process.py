@@ -23,20 +23,28 @@ from app.config import Config, to_yaml, validate
 from app.cpu import pin_to_engine_cpu
 from app.engine.loop import PeriodStats, RateLoop
 from app.engine.messages import Command, Reply, Snapshot
+from app.recording.live import LiveSpec
 
 log = logging.getLogger(__name__)
 
 
 def engine_main(
-    cfg_yaml: str, log_dir: str, cmd_q: Any, snap_q: Any, reply_q: Any, logs_q: Any
+    cfg_yaml: str,
+    log_dir: str,
+    cmd_q: Any,
+    snap_q: Any,
+    reply_q: Any,
+    logs_q: Any,
+    live: LiveSpec | None = None,
 ) -> None:
-    """Entry point of the engine process: commands, one cycle, snapshots, repeat."""
+    """Entry point of the engine process: commands, one cycle, snapshots, repeat
+    (``live``: stream each log to Foxglove there, see app.recording.live)."""
     from app.engine.engine import Engine
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console process handles Ctrl-C
     pin_to_engine_cpu()  # a core of its own: console, browsers, recorder stay on the others
     cfg = validate(yaml.safe_load(cfg_yaml))
-    engine = Engine(cfg, Path(log_dir))
+    engine = Engine(cfg, Path(log_dir), live=live)
     # The cyclic garbage collector pauses for milliseconds at random cycles; the loop's
     # per-cycle objects hold no reference cycles, so it is frozen here and run on resets.
     gc.collect()
@@ -101,9 +109,10 @@ def engine_main(
 class EngineHandle:
     """The console's handle on the engine process."""
 
-    def __init__(self, cfg: Config, log_dir: Path) -> None:
+    def __init__(self, cfg: Config, log_dir: Path, live: LiveSpec | None = None) -> None:
         self.cfg = cfg
         self.log_dir = Path(log_dir)
+        self.live = live
         ctx = mp.get_context("spawn")
         self._ctx = ctx
         self._cmd_q = ctx.Queue()
@@ -125,6 +134,7 @@ class EngineHandle:
                 self._snap_q,
                 self._reply_q,
                 self._logs_q,
+                self.live,
             ),
             name="mgemu-engine",
             # Not daemonic: the engine starts children of its own (the MCAP writer, the fake

@@ -1,28 +1,29 @@
-"""The session log's channels: topic -> schema, and where the shipped schemas live.
+"""The session log's channels: topic -> schema name.
 
-Well-known Foxglove schemas (``foxglove.*``, verbatim copies in ``schemas/foxglove/``) are
-used where one fits, so a log opens in Foxglove with no conversion; the rest are mgemu's
-own JSON schemas (``schemas/mgemu/``, units in each field's description). Every channel
-uses message encoding ``json`` and schema encoding ``jsonschema``.
+Well-known Foxglove schemas (``foxglove.*``, from foxglove-sdk) are used where one fits, so
+a log opens in Foxglove with no conversion; the rest are mgemu's own protobuf messages
+(app.recording.proto). Every channel uses message and schema encoding ``protobuf``; logs of
+earlier versions used ``json`` / ``jsonschema`` and still read (app.recording.reader).
 """
 
 from __future__ import annotations
 
-from functools import cache
-from pathlib import Path
+from app.recording import proto
 
-from app.errors import RecordingError
-
-SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
-MESSAGE_ENCODING = "json"
-SCHEMA_ENCODING = "jsonschema"
+MESSAGE_ENCODING = proto.ENCODING
+SCHEMA_ENCODING = proto.ENCODING
+JSON_ENCODING = "json"
+"""Message encoding of logs written before protobuf (read only)."""
 
 CONFIG_METADATA = "mgemu.config"
 """Metadata record holding the resolved config YAML under key 'yaml'."""
 SESSION_METADATA = "mgemu.session"
 """Metadata record: start_time_utc, version, rig, experiment (+ the caller's pairs)."""
 TIME_METADATA = "mgemu.time"
-"""Metadata record: key 't0_s', the sample time [s] of log time 0 (repr of a float)."""
+"""Metadata record: key 't0_s' (repr of a float) and key 't0_utc_ns' (an integer): the
+sample time [s] t0_s has log time t0_utc_ns [ns since the epoch, UTC], so
+log_time = t0_utc_ns + round((t_s - t0_s) * 1e9). Logs before protobuf have no
+'t0_utc_ns' (their log time 0 was sample time t0_s)."""
 CHANNEL_METADATA_PREFIX = "mgemu.channel."
 """Metadata ``mgemu.channel.<id>`` = {topic, schema_id, schema_name}, written outside any
 chunk when the channel is registered: a reader can rebuild a channel whose record was in a
@@ -66,17 +67,6 @@ BACKBONE_TOPIC = "/controller/state"
 """Written every cycle, never decimated: the reader aligns the other cycle topics on it."""
 
 
-def schema_path(schema_name: str) -> Path:
-    """Shipped JSON schema file of ``schema_name`` (e.g. 'foxglove.JointStates')."""
-    namespace, _, name = schema_name.partition(".")
-    path = SCHEMA_DIR / namespace / f"{name}.json"
-    if not name or not path.is_file():
-        known = sorted(set(TOPICS.values()))
-        raise RecordingError(f"no shipped schema {schema_name!r}; known: {', '.join(known)}")
-    return path
-
-
-@cache
 def schema_bytes(schema_name: str) -> bytes:
-    """Contents of the shipped schema file (what goes into the MCAP schema record)."""
-    return schema_path(schema_name).read_bytes()
+    """The schema record's data of ``schema_name`` (a serialized FileDescriptorSet)."""
+    return proto.schema_data(schema_name)

@@ -3,8 +3,8 @@
 Flattening rules (keys of the resulting series):
 
 - every series has ``t_s`` (the message's own ``t_s`` if it has one, else
-  t0_s + log_time / 1e9) [s], ``log_time_ns`` [ns] and ``sequence`` (the cycle index for
-  per-cycle topics);
+  t0_s + (log_time - t0_utc_ns) / 1e9) [s], ``log_time_ns`` [ns, UTC] and ``sequence``
+  (the cycle index for per-cycle topics);
 - nested objects join their keys with '.': ``extra.energy_J``, ``testbed.foot_force_W``;
 - numeric arrays stack: ``dx`` -> (n, 6), ``testbed.foot_force_W`` -> (n, k, 3); ``null``
   (a non-finite value on write) and rows where a key is missing become NaN;
@@ -102,9 +102,10 @@ def _column_array(n: int, rows: list[int], values: list[Any]) -> np.ndarray:
 class Columns:
     """Accumulates flattened messages of one topic, column by column."""
 
-    def __init__(self, schema_name: str, t0_s: float = 0.0) -> None:
+    def __init__(self, schema_name: str, t0_s: float = 0.0, t0_utc_ns: int = 0) -> None:
         self.schema_name = schema_name
         self.t0_s = t0_s
+        self.t0_utc_ns = t0_utc_ns
         self.n = 0
         self._log_ns: list[int] = []
         self._seq: list[int] = []
@@ -127,7 +128,7 @@ class Columns:
         """The series: t_s, log_time_ns, sequence, then every column in first-seen order."""
         log_ns = np.asarray(self._log_ns, dtype=np.int64)
         out: dict[str, np.ndarray] = {
-            "t_s": self.t0_s + log_ns * 1e-9,
+            "t_s": self.t0_s + (log_ns - self.t0_utc_ns) * 1e-9,
             "log_time_ns": log_ns,
             "sequence": np.asarray(self._seq, dtype=np.int64),
         }

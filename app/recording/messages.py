@@ -1,8 +1,10 @@
-r"""CycleRecord / Event / parameters -> JSON-ready message dicts, one per topic.
+r"""CycleRecord / Event / parameters -> protobuf messages (bytes), one per topic.
 
-Pure functions (no I/O): the recorder child calls them. Arrays become lists with
-``ndarray.tolist()``; quaternions are (w, x, y, z) in mgemu messages and (x, y, z, w) named
-fields in Foxglove ones.
+Pure functions (no I/O): the recorder child calls them. Layouts are those of
+app.recording.proto (field numbers read from the schemas); the bytes are written with
+app.recording.wire. Quaternions are (w, x, y, z) in mgemu messages and (x, y, z, w) named
+fields in Foxglove ones. ``ts`` is the encoded ``timestamp`` field (field 1 of every
+message, and of foxglove.FrameTransform), the log time in UTC.
 
 The /tf tree uses the measured end-tip pose T_W_B (forward kinematics, as in the record)
 and the fixed mount chain flange F -> sensor S -> robot base B: S is ``sensor.height_m``
@@ -15,6 +17,8 @@ R_F_B = Rx(pi) (the same chain as app/model/mount.py). So
 from __future__ import annotations
 
 import math
+import struct
+from functools import cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -23,6 +27,8 @@ from app.config import Config
 from app.errors import RecordingError
 from app.maths.rotations import quat_mul, quat_to_matrix
 from app.recording import channels as ch
+from app.recording import proto, wire
+from app.recording.codec import encode
 from app.types.telemetry import BodyTruth, CycleRecord, Event
 
 Msg = dict[str, Any]
@@ -44,8 +50,9 @@ class MountChain(NamedTuple):
         return cls(cfg.arm.base_height_m, cfg.sensor.height_m, cfg.robot.mount_length_m)
 
 
-def time_ns(t_s: float, t0_s: float = 0.0) -> int:
-    """Sample time [s] -> log time [ns] since ``t0_s``: round((t_s - t0_s) * 1e9).
+def time_ns(t_s: float, t0_s: float = 0.0, t0_utc_ns: int = 0) -> int:
+    """Sample time [s] -> log time [ns]: t0_utc_ns + round((t_s - t0_s) * 1e9), where
+    t0_utc_ns is the UTC time [ns since the epoch] given to sample time t0_s.
 
     RecordingError if t_s is not finite or earlier than t0_s (MCAP times are unsigned).
     """
@@ -54,149 +61,263 @@ def time_ns(t_s: float, t0_s: float = 0.0) -> int:
             f"sample time must be finite and >= t0_s = {t0_s} s, got {t_s!r} "
             "(pass ProcessRecorder(..., t0_s=<earliest time>) for logs that start earlier)"
         )
-    return round((t_s - t0_s) * 1e9)
+    return t0_utc_ns + round((t_s - t0_s) * 1e9)
 
 
-def stamp(ns: int) -> Msg:
-    """Foxglove time object of a log time [ns]."""
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+def stamp(ns: int) -> bytes:
+    """The ``timestamp`` field (number 1) of a log time [ns since the epoch]."""
+    return wire.length_delimited(1, wire.timestamp(ns))
 
 
-def _l(a: Any) -> Any:
-    """Array -> (nested) list of Python floats (fast path for float64 arrays)."""
-    if type(a) is np.ndarray and a.dtype == np.float64:
-        return a.tolist()
-    return np.asarray(a, dtype=np.float64).tolist()
+def _check_timestamp_fields() -> None:
+    """Every message written has its timestamp as field 1 (``stamp`` relies on it)."""
+    own = [m for m, f in proto.OWN_MESSAGES.items() if f[0][0] == "timestamp"]
+    for msg, schema in (
+        *((m, m) for m in own),
+        ("foxglove.JointStates", None),
+        ("foxglove.Log", None),
+        ("foxglove.FrameTransform", "foxglove.FrameTransforms"),
+    ):
+        if proto.field_numbers(msg, schema)["timestamp"] != 1:  # pragma: no cover
+            raise RecordingError(f"{msg}: timestamp is not field 1")
 
 
-def _tf(ts: Msg, parent: str, child: str, p: list[float], q_wxyz: list[float]) -> Msg:
-    return {
-        "timestamp": ts,
-        "parent_frame_id": parent,
-        "child_frame_id": child,
-        "translation": {"x": p[0], "y": p[1], "z": p[2]},
-        "rotation": {"x": q_wxyz[1], "y": q_wxyz[2], "z": q_wxyz[3], "w": q_wxyz[0]},
-    }
+_check_timestamp_fields()
+_FT = proto.field_numbers("foxglove.FrameTransform", "foxglove.FrameTransforms")
+_FTS = proto.field_numbers("foxglove.FrameTransforms")["transforms"]
+_JS = proto.field_numbers("foxglove.JointStates")["joints"]
+_J = proto.field_numbers("foxglove.JointState", "foxglove.JointStates")
+_LOG = proto.field_numbers("foxglove.Log")
+_V3 = proto.field_numbers("foxglove.Vector3", "foxglove.FrameTransforms")
+_Q = proto.field_numbers("foxglove.Quaternion", "foxglove.FrameTransforms")
+_POSE = struct.Struct("<BBBdBdBdBBBdBdBdBd")
+"""translation (Vector3 x, y, z) and rotation (Quaternion x, y, z, w) of a FrameTransform."""
 
 
-def tf_message(rec: CycleRecord, ts: Msg, mount: MountChain) -> Msg:
+def _own(name: str) -> dict[str, int]:
+    return {f[0]: i for i, f in enumerate(proto.OWN_MESSAGES[name], 1)}
+
+
+_CS = _own("mgemu.ControllerState")
+_BT = _own("mgemu.BodyTruth")
+_CT = _own("mgemu.Contacts")
+_CSET = _own("mgemu.ContactSet")
+_EV = _own("mgemu.Event")
+_PAR = _own("mgemu.Parameters")
+_WR = _own("mgemu.WrenchRaw")["wrench_S"]
+_WC = _own("mgemu.WrenchCompensated")["wrench_comp_B_W"]
+assert all(f[1][0] == "t_s" for f in proto.OWN_MESSAGES.values() if f[0][0] == "timestamp")
+
+
+def _t(t_s: float) -> bytes:
+    return wire.double(2, t_s)
+
+
+@cache
+def _frames(parent: str, child: str) -> bytes:
+    return wire.string(_FT["parent_frame_id"], parent) + wire.string(_FT["child_frame_id"], child)
+
+
+def _pose(p: Any, q_wxyz: Any) -> bytes:
+    return _POSE.pack(
+        _FT["translation"] << 3 | wire.LEN,
+        27,
+        _V3["x"] << 3 | 1,
+        p[0],
+        _V3["y"] << 3 | 1,
+        p[1],
+        _V3["z"] << 3 | 1,
+        p[2],
+        _FT["rotation"] << 3 | wire.LEN,
+        36,
+        _Q["x"] << 3 | 1,
+        q_wxyz[1],
+        _Q["y"] << 3 | 1,
+        q_wxyz[2],
+        _Q["z"] << 3 | 1,
+        q_wxyz[3],
+        _Q["w"] << 3 | 1,
+        q_wxyz[0],
+    )
+
+
+def _tf(ts: bytes, parent: str, child: str, p: Any, q_wxyz: Any) -> bytes:
+    return wire.length_delimited(_FTS, ts + _frames(parent, child) + _pose(p, q_wxyz))
+
+
+def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
     """foxglove.FrameTransforms: world -> arm_base -> flange -> sensor -> astro_base, plus
     world -> truth/astro_base and world -> reference/astro_base when present."""
-    p_W_B, q_W_B = _l(rec.p_tip_W), _l(rec.quat_W_tip)
+    p_W_B, q_W_B = rec.p_tip_W, rec.quat_W_tip
     l_BF = mount.sensor_height_m + mount.mount_length_m
-    d = (quat_to_matrix(q_W_B)[:, 2] * l_BF).tolist()  # R_W_B (0, 0, l_BF)
-    q_W_F = quat_mul(q_W_B, [0.0, 1.0, 0.0, 0.0]).tolist()
-    p_A_F = [p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m]
-    ident = [1.0, 0.0, 0.0, 0.0]
-    tfs = [
-        _tf(ts, ch.FRAME_WORLD, ch.FRAME_ARM_BASE, [0.0, 0.0, mount.base_height_m], ident),
+    d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
+    q_W_F = quat_mul(q_W_B, [0.0, 1.0, 0.0, 0.0])
+    p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
+    ident = (1.0, 0.0, 0.0, 0.0)
+    out = [
+        _tf(ts, ch.FRAME_WORLD, ch.FRAME_ARM_BASE, (0.0, 0.0, mount.base_height_m), ident),
         _tf(ts, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE, p_A_F, q_W_F),
-        _tf(ts, ch.FRAME_FLANGE, ch.FRAME_SENSOR, [0.0, 0.0, mount.sensor_height_m], ident),
-        _tf(
-            ts,
-            ch.FRAME_SENSOR,
-            ch.FRAME_ROBOT,
-            [0.0, 0.0, mount.mount_length_m],
-            [0.0, 1.0, 0.0, 0.0],
-        ),
+        _tf(ts, ch.FRAME_FLANGE, ch.FRAME_SENSOR, (0.0, 0.0, mount.sensor_height_m), ident),
+        _tf(ts, ch.FRAME_SENSOR, ch.FRAME_ROBOT, (0.0, 0.0, mount.mount_length_m), _RX_PI),
     ]
     for body, frame in (
         (rec.truth, ch.FRAME_TRUTH_ROBOT),
         (rec.reference, ch.FRAME_REFERENCE_ROBOT),
     ):
         if body is not None:
-            tfs.append(_tf(ts, ch.FRAME_WORLD, frame, _l(body.p_B_W), _l(body.quat_W_B)))
-    return {"transforms": tfs}
+            out.append(_tf(ts, ch.FRAME_WORLD, frame, body.p_B_W, body.quat_W_B))
+    return b"".join(out)
 
 
-def arm_joint_states(rec: CycleRecord, ts: Msg) -> Msg:
+_RX_PI = (0.0, 1.0, 0.0, 0.0)
+
+
+@cache
+def _joint_layout(names: tuple[str, ...], fields: tuple[str, ...]) -> struct.Struct:
+    """One struct for the joints of a JointStates message: each joint's entry (tag,
+    length, name) is constant, then a tag and a double per field."""
+    fmt = "<"
+    for n in names:
+        name = wire.string(_J["name"], n)
+        fmt += f"{len(wire.tag(_JS, wire.LEN)) + 1 + len(name)}s" + "Bd" * len(fields)
+        if len(name) + 9 * len(fields) > 127:  # pragma: no cover - one-byte lengths only
+            raise RecordingError(f"joint name too long for the log: {n!r}")
+    return struct.Struct(fmt)
+
+
+@cache
+def _joint_heads(names: tuple[str, ...], fields: tuple[str, ...]) -> tuple[bytes, ...]:
+    heads = []
+    for n in names:
+        name = wire.string(_J["name"], n)
+        heads.append(wire.tag(_JS, wire.LEN) + bytes((len(name) + 9 * len(fields),)) + name)
+    return tuple(heads)
+
+
+def joints_field(names: tuple[str, ...], fields: tuple[str, ...], values: list[Any]) -> bytes:
+    """The repeated ``joints`` of foxglove.JointStates: joint i has ``fields`` (e.g.
+    ('position', 'velocity')) with values[k][i] for field k."""
+    heads = _joint_heads(names, fields)
+    tags = [_J[f] << 3 | wire.I64 for f in fields]
+    args: list[Any] = []
+    for i, head in enumerate(heads):
+        args.append(head)
+        for k, tg in enumerate(tags):
+            args.append(tg)
+            args.append(values[k][i])
+    return _joint_layout(names, fields).pack(*args)
+
+
+_ARM = tuple(ch.ARM_JOINTS)
+_ARM_CMD = tuple(f"{n}_cmd" for n in ch.ARM_JOINTS)
+_ARM_TRUE = tuple(f"{n}_true" for n in ch.ARM_JOINTS)
+
+
+def arm_joint_states(rec: CycleRecord, ts: bytes) -> bytes:
     """foxglove.JointStates: measured S1..W2 (position, velocity), then S1_cmd..W2_cmd
     (commanded velocity only), then S1_true..W2_true (true position, simulation only)."""
-    q, qd, qd_cmd = _l(rec.q_arm_rad), _l(rec.qd_arm_rad_s), _l(rec.qd_cmd_rad_s)
-    names = ch.ARM_JOINTS
-    joints: list[Msg] = [
-        {"name": n, "position": q[i], "velocity": qd[i]} for i, n in enumerate(names)
+    parts = [
+        ts,
+        joints_field(_ARM, ("position", "velocity"), [rec.q_arm_rad, rec.qd_arm_rad_s]),
+        joints_field(_ARM_CMD, ("velocity",), [rec.qd_cmd_rad_s]),
     ]
-    joints += [{"name": f"{n}_cmd", "velocity": qd_cmd[i]} for i, n in enumerate(names)]
     if rec.q_arm_true_rad is not None:
-        q_true = _l(rec.q_arm_true_rad)
-        joints += [{"name": f"{n}_true", "position": q_true[i]} for i, n in enumerate(names)]
-    return {"timestamp": ts, "joints": joints}
+        parts.append(joints_field(_ARM_TRUE, ("position",), [rec.q_arm_true_rad]))
+    return b"".join(parts)
 
 
-def limb_joint_names(n: int) -> list[str]:
+@cache
+def limb_joint_names(n: int) -> tuple[str, ...]:
     """Names of ``n`` limb joints: L1_hip_yaw, L1_hip_pitch, L1_knee, L2_hip_yaw, ..."""
     k = len(ch.LIMB_JOINTS)
-    return [f"L{i // k + 1}_{ch.LIMB_JOINTS[i % k]}" for i in range(n)]
+    return tuple(f"L{i // k + 1}_{ch.LIMB_JOINTS[i % k]}" for i in range(n))
 
 
-def limb_joint_states(body: BodyTruth, ts: Msg) -> Msg:
+def limb_joint_states(body: BodyTruth, ts: bytes) -> bytes:
     """foxglove.JointStates of the limb joint angles of a BodyTruth [rad]."""
-    q = _l(body.q_limbs_rad)
-    names = limb_joint_names(len(q))
-    return {
-        "timestamp": ts,
-        "joints": [{"name": n, "position": v} for n, v in zip(names, q, strict=True)],
-    }
+    q = np.ravel(body.q_limbs_rad)
+    return ts + joints_field(limb_joint_names(len(q)), ("position",), [q])
 
 
-def body_truth(body: BodyTruth, ts: Msg, t_s: float) -> Msg:
+def body_truth(body: BodyTruth, ts: bytes, t_s: float) -> bytes:
     """mgemu.BodyTruth."""
-    return {
-        "timestamp": ts,
-        "t_s": t_s,
-        "p_B_W": _l(body.p_B_W),
-        "quat_W_B": _l(body.quat_W_B),
-        "twist_B_W": _l(body.twist_B_W),
-        "com_W": _l(body.com_W),
-        "vcom_W": _l(body.vcom_W),
-    }
+    p = wire.packed_doubles
+    return b"".join(
+        (
+            ts,
+            _t(t_s),
+            p(_BT["p_B_W"], body.p_B_W),
+            p(_BT["quat_W_B"], body.quat_W_B),
+            p(_BT["twist_B_W"], body.twist_B_W),
+            p(_BT["com_W"], body.com_W),
+            p(_BT["vcom_W"], body.vcom_W),
+        )
+    )
 
 
-def _contact_set(body: BodyTruth) -> Msg:
-    f = _l(np.reshape(body.foot_force_W, (-1, 3)))
-    return {"foot_force_W": f, "in_contact": [x != 0.0 or y != 0.0 or z != 0.0 for x, y, z in f]}
+def _contact_set(body: BodyTruth) -> bytes:
+    f = np.reshape(body.foot_force_W, (-1, 3))
+    flags = np.any(f != 0.0, axis=1).tolist()
+    return wire.packed_doubles(_CSET["foot_force_W"], f) + wire.packed_bools(
+        _CSET["in_contact"], flags
+    )
 
 
-def contacts(rec: CycleRecord, ts: Msg) -> Msg:
+def contacts(rec: CycleRecord, ts: bytes) -> bytes:
     """mgemu.Contacts (only call when truth or reference is present)."""
-    out: Msg = {"timestamp": ts, "t_s": rec.t_s}
+    parts = [ts, _t(rec.t_s)]
     if rec.truth is not None:
-        out["testbed"] = _contact_set(rec.truth)
+        parts.append(wire.length_delimited(_CT["testbed"], _contact_set(rec.truth)))
     if rec.reference is not None:
-        out["reference"] = _contact_set(rec.reference)
-    return out
+        parts.append(wire.length_delimited(_CT["reference"], _contact_set(rec.reference)))
+    return b"".join(parts)
 
 
-def controller_state(rec: CycleRecord, ts: Msg) -> Msg:
+@cache
+def _extra_key(name: str) -> bytes:
+    return wire.string(1, name) + b"\x11"
+
+
+def _extra(extra: dict[str, float]) -> bytes:
+    n = _CS["extra"]
+    return b"".join(
+        wire.length_delimited(n, _extra_key(k) + struct.pack("<d", float(v)))
+        for k, v in extra.items()
+    )
+
+
+def controller_state(rec: CycleRecord, ts: bytes) -> bytes:
     """mgemu.ControllerState."""
-    return {
-        "timestamp": ts,
-        "t_s": rec.t_s,
-        "dx": _l(rec.dx),
-        "v": _l(rec.v),
-        "twist_cmd_W": _l(rec.twist_cmd_W),
-        "qd_cmd_rad_s": _l(rec.qd_cmd_rad_s),
-        "p_tip_W": _l(rec.p_tip_W),
-        "quat_W_tip": _l(rec.quat_W_tip),
-        "safety_state": rec.safety_state,
-        "safety_reason": rec.safety_reason,
-        "extra": {k: float(v) for k, v in rec.extra.items()},
-    }
+    p = wire.packed_doubles
+    return b"".join(
+        (
+            ts,
+            _t(rec.t_s),
+            p(_CS["dx"], rec.dx),
+            p(_CS["v"], rec.v),
+            p(_CS["twist_cmd_W"], rec.twist_cmd_W),
+            p(_CS["qd_cmd_rad_s"], rec.qd_cmd_rad_s),
+            p(_CS["p_tip_W"], rec.p_tip_W),
+            p(_CS["quat_W_tip"], rec.quat_W_tip),
+            wire.string(_CS["safety_state"], rec.safety_state),
+            wire.string(_CS["safety_reason"], rec.safety_reason),
+            _extra(rec.extra),
+        )
+    )
 
 
 def cycle_messages(
     rec: CycleRecord, ns: int, mount: MountChain, skip: frozenset[str]
-) -> list[tuple[str, Msg]]:
+) -> list[tuple[str, bytes]]:
     """Every message of one cycle as (topic, message), leaving out the topics in ``skip``."""
     ts, t = stamp(ns), rec.t_s
-    out: list[tuple[str, Msg]] = []
+    out: list[tuple[str, bytes]] = []
     if "/controller/state" not in skip:
         out.append(("/controller/state", controller_state(rec, ts)))
     if "/wrench/raw" not in skip:
-        out.append(("/wrench/raw", {"timestamp": ts, "t_s": t, "wrench_S": _l(rec.wrench_raw_S)}))
+        out.append(("/wrench/raw", ts + _t(t) + wire.packed_doubles(_WR, rec.wrench_raw_S)))
     if "/wrench/compensated" not in skip:
-        msg = {"timestamp": ts, "t_s": t, "wrench_comp_B_W": _l(rec.wrench_comp_B_W)}
+        msg = ts + _t(t) + wire.packed_doubles(_WC, rec.wrench_comp_B_W)
         out.append(("/wrench/compensated", msg))
     if "/arm/joint_states" not in skip:
         out.append(("/arm/joint_states", arm_joint_states(rec, ts)))
@@ -221,30 +342,38 @@ def cycle_messages(
 LOG_LEVEL_INFO, LOG_LEVEL_WARNING = 2, 3
 
 
-def event_message(ev: Event, ts: Msg) -> Msg:
-    """mgemu.Event (lossless for JSON-native data)."""
-    return {
-        "timestamp": ts,
-        "t_s": ev.t_s,
-        "kind": ev.kind,
-        "message": ev.message,
-        "data": dict(ev.data),
-    }
+def _json(data: Any) -> str:
+    return encode(data).decode("utf-8")
 
 
-def log_message(ev: Event, ts: Msg) -> Msg:
+def event_message(ev: Event, ts: bytes) -> bytes:
+    """mgemu.Event (``data`` as JSON text; lossless for JSON-native data)."""
+    return b"".join(
+        (
+            ts,
+            _t(ev.t_s),
+            wire.string(_EV["kind"], ev.kind),
+            wire.string(_EV["message"], ev.message),
+            wire.string(_EV["data_json"], _json(dict(ev.data))),
+        )
+    )
+
+
+def log_message(ev: Event, ts: bytes) -> bytes:
     """foxglove.Log copy of an event, for Foxglove's Log panel (safety -> WARNING)."""
     level = LOG_LEVEL_WARNING if ev.kind == "safety" else LOG_LEVEL_INFO
-    return {
-        "timestamp": ts,
-        "level": level,
-        "message": f"[{ev.kind}] {ev.message}",
-        "name": "mgemu.engine",
-        "file": "",
-        "line": 0,
-    }
+    return b"".join(
+        (
+            ts,
+            wire.enum(_LOG["level"], level),
+            wire.string(_LOG["message"], f"[{ev.kind}] {ev.message}"),
+            wire.string(_LOG["name"], "mgemu.engine"),
+            wire.string(_LOG["file"], ""),
+            wire.fixed32(_LOG["line"], 0),
+        )
+    )
 
 
-def params_message(t_s: float, params: dict[str, Any], ts: Msg) -> Msg:
-    """mgemu.Parameters."""
-    return {"timestamp": ts, "t_s": t_s, "params": dict(params)}
+def params_message(t_s: float, params: dict[str, Any], ts: bytes) -> bytes:
+    """mgemu.Parameters (``params`` as JSON text)."""
+    return ts + _t(t_s) + wire.string(_PAR["params_json"], _json(dict(params)))

@@ -68,6 +68,8 @@ class _Consumer:
     def run(self) -> None:
         try:
             self.sink = LogSink(self.spec)
+            if self.sink.live is not None:
+                self.hdr[rg.LIVE_PORT] = self.sink.live.port
         except Exception as exc:
             self._fail(exc)
         self.hdr[rg.READY] = 1
@@ -134,6 +136,8 @@ class _Consumer:
             self.strings[key] = value
         else:  # "stop": key is the number of records accepted
             self.final = key
+            if self.sink is not None:
+                self.sink.close_live()  # free the port for the next log's server
         return True
 
     def _handle(self, item: Any) -> None:

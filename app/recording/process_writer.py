@@ -26,6 +26,7 @@ import atexit
 import contextlib
 import math
 import multiprocessing as mp
+import os
 import time
 import weakref
 from collections import deque
@@ -38,6 +39,7 @@ import numpy as np
 
 from app.errors import RecordingError
 from app.recording import ring as rg
+from app.recording.live import LiveSpec
 from app.recording.process_child import child_main
 from app.recording.sink import LogSpec
 from app.types.results import LogState
@@ -111,6 +113,8 @@ class ProcessRecorder:
             starts negative (settle, launch) still fits MCAP's unsigned times. Stored in
             metadata ``mgemu.time`` (key ``t0_s``). A record earlier than t0_s fails the log.
         ring_bytes: Shared ring size [bytes].
+        live: Also stream every message, as logged, to a Foxglove WebSocket server on
+            (host, port) run by the recorder process (app.recording.live); None: no.
         max_lag_s: For free-running producers (headless simulated runs): write_cycle waits
             while the child is more than this far behind in sample time [s], so a kill -9
             of the child loses at most about max_lag_s + sink.FLUSH_S of data. None
@@ -128,9 +132,16 @@ class ProcessRecorder:
         t0_s: float | None = None,
         ring_bytes: int = RING_BYTES,
         max_lag_s: float | None = None,
+        live: LiveSpec | None = None,
     ) -> None:
         spec = LogSpec.build(
-            path, config_yaml, metadata, decimate=decimate, compression=compression, t0_s=t0_s
+            path,
+            config_yaml,
+            metadata,
+            decimate=decimate,
+            compression=compression,
+            t0_s=t0_s,
+            live=live,
         )
         self.path = spec.path
         if max_lag_s is not None and not (math.isfinite(max_lag_s) and max_lag_s > 0):
@@ -341,6 +352,23 @@ class ProcessRecorder:
     def messages(self) -> int:
         """MCAP messages written."""
         return int(self._hdr[rg.MESSAGES]) if not self._closed else self._final[3]
+
+    @property
+    def live_port(self) -> int | None:
+        """Port of the live Foxglove WebSocket server once it serves (else None)."""
+        port = 0 if self._closed else int(self._hdr[rg.LIVE_PORT])
+        return port or None
+
+    @property
+    def cpu_s(self) -> float:
+        """CPU time the recorder process has used so far (user + system) [s]; NaN when the
+        OS does not tell (no /proc) or the process is gone."""
+        try:
+            with open(f"/proc/{self._proc.pid}/stat", encoding="ascii") as f:
+                fields = f.read().rpartition(")")[2].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError, TypeError):
+            return math.nan
 
     @property
     def error(self) -> BaseException | None:

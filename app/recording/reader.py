@@ -26,8 +26,8 @@ import yaml
 from app.config import Config, validate
 from app.errors import RecordingError
 from app.recording import channels as ch
-from app.recording.codec import decode
 from app.recording.cycles import CycleSeries, build_cycles
+from app.recording.decode import Decoder, decoder
 from app.recording.flatten import Columns
 from app.recording.scan import ScanResult, scan
 from app.types.telemetry import Event
@@ -52,15 +52,17 @@ class SessionLog:
         """Open ``path`` (one pass for metadata, attachments, events and parameters)."""
         events: list[Event] = []
         params: list[tuple[float, dict[str, Any]]] = []
+        decoders: dict[int, Decoder] = {}
 
         def on_message(chan: Any, message: Any) -> None:
-            msg = decode(message.data)
+            msg = _decoder(decoders, chan, found)(message.data)
             if chan.topic == "/events":
                 events.append(Event(msg["t_s"], msg["kind"], msg["message"], msg.get("data", {})))
             else:
                 params.append((msg["t_s"], msg["params"]))
 
-        found = scan(path, ("/events", "/parameters"), on_message)
+        found = ScanResult()
+        scan(path, ("/events", "/parameters"), on_message, found)
         return cls(Path(path), found, events, params)
 
     # ------------------------------------------------------------------ file facts
@@ -122,6 +124,12 @@ class SessionLog:
         return float(self._found.metadata.get(ch.TIME_METADATA, {}).get("t0_s", 0.0))
 
     @property
+    def t0_utc_ns(self) -> int:
+        """Log time of sample time t0_s [ns since the epoch, UTC] (0 in logs before
+        protobuf, whose log time 0 was t0_s)."""
+        return int(self._found.metadata.get(ch.TIME_METADATA, {}).get("t0_utc_ns", 0))
+
+    @property
     def attachments(self) -> dict[str, bytes]:
         """Attachment name -> contents."""
         return {k: bytes(a.data) for k, a in self._found.attachments.items()}
@@ -155,10 +163,13 @@ class SessionLog:
         if not wanted:
             return
         names = self.schema_names
-        cols = {t: Columns(names.get(t, ch.TOPICS.get(t, "")), self.t0_s) for t in wanted}
+        t0 = (self.t0_s, self.t0_utc_ns)
+        cols = {t: Columns(names.get(t, ch.TOPICS.get(t, "")), *t0) for t in wanted}
+        decoders: dict[int, Decoder] = {}
 
         def on_message(chan: Any, message: Any) -> None:
-            cols[chan.topic].add(decode(message.data), message.log_time, message.sequence)
+            msg = _decoder(decoders, chan, self._found)(message.data)
+            cols[chan.topic].add(msg, message.log_time, message.sequence)
 
         scan(self.path, wanted, on_message)
         for t, c in cols.items():
@@ -186,6 +197,14 @@ class SessionLog:
         present = [t for t in ch.CYCLE_TOPICS if t in self.topics and t != "/tf"]
         self._load(present)
         return build_cycles({t: self._series[t] for t in present})
+
+
+def _decoder(cache: dict[int, Decoder], chan: Any, found: ScanResult) -> Decoder:
+    """The (cached) decoder of a channel, from its encoding and its schema record."""
+    dec = cache.get(chan.id)
+    if dec is None:
+        dec = cache[chan.id] = decoder(chan.message_encoding, found.schemas.get(chan.schema_id))
+    return dec
 
 
 def read_log(path: str | Path) -> SessionLog:

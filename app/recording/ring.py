@@ -44,9 +44,10 @@ import numpy as np
 from app.errors import RecordingError
 from app.types.telemetry import BodyTruth, CycleRecord
 
-HEAD, TAIL, WRITTEN, DROPPED, FAILED, DONE, MESSAGES, READY, LAST_T = range(9)
-"""Header slots: producer index, consumer index, the consumer's counters and flags, and
-(LAST_T, float64 bits) the sample time of the last cycle the consumer wrote [s]."""
+HEAD, TAIL, WRITTEN, DROPPED, FAILED, DONE, MESSAGES, READY, LAST_T, LIVE_PORT = range(10)
+"""Header slots: producer index, consumer index, the consumer's counters and flags,
+(LAST_T, float64 bits) the sample time of the last cycle the consumer wrote [s], and the
+port of the consumer's Foxglove WebSocket server (0: none yet)."""
 _HEADER_SLOTS = 16
 _HEADER_BYTES = 8 * _HEADER_SLOTS
 FRAME = 3

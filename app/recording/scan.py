@@ -323,10 +323,16 @@ def _channel_from_metadata(rec: Metadata, out: ScanResult) -> None:
         out.message_counts.setdefault(topic, 0)
 
 
-def scan(path: str | Path, topics: Collection[str] | None, on_message: OnMessage) -> ScanResult:
+def scan(
+    path: str | Path,
+    topics: Collection[str] | None,
+    on_message: OnMessage,
+    out: ScanResult | None = None,
+) -> ScanResult:
     """Read ``path`` front to back, calling ``on_message`` for messages on ``topics``
-    (None: all topics); RecordingError if it is not an MCAP file at all."""
-    out = ScanResult()
+    (None: all topics); RecordingError if it is not an MCAP file at all. ``out``: the
+    ScanResult to fill (``on_message`` may look at its schemas while the scan runs)."""
+    out = ScanResult() if out is None else out
     for rec in records(path, out):
         account(rec, out, topics, on_message)
     return out

@@ -2,13 +2,20 @@
 
 - :class:`LogSpec`: the validated, picklable description of one log (checked in the
   caller, so a bad argument fails at construction, before the child process starts);
-- :class:`LogSink`: turns records into JSON messages (:mod:`app.recording.messages`) and
-  writes them with ``mcap.writer.Writer`` (header, channels, t0, decimation, footer).
+- :class:`LogSink`: turns records into protobuf messages (:mod:`app.recording.messages`)
+  and writes them with ``mcap.writer.Writer`` (header, channels, times, decimation, footer).
+
+Log times are UTC: the first record gets the wall-clock time at which the log was opened
+(``LogSpec.open_utc_ns``) and later ones that plus their sample-time distance, so
+log_time = t0_utc_ns + round((t_s - t0_s) * 1e9) (metadata ``mgemu.time``). A paced
+session's log times follow the wall clock; a free-running one's keep sample-time spacing
+from its real start. Foxglove's timeline shows the real date and time.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import logging
 import math
 import time
 from collections.abc import Mapping
@@ -24,8 +31,10 @@ from app.config import Config, validate
 from app.errors import RecordingError
 from app.recording import channels as ch
 from app.recording import messages as msgs
-from app.recording.codec import encode
+from app.recording.live import LiveSpec, LiveStream
 from app.types.telemetry import CycleRecord, Event
+
+log = logging.getLogger(__name__)
 
 DEFAULT_DECIMATE: dict[str, int] = {}
 """Default thinning of heavy channels (none: the writer keeps up at full rate, see the
@@ -99,6 +108,10 @@ class LogSpec:
     compression: str
     """Name of an ``mcap.writer.CompressionType`` member ('ZSTD', 'LZ4', 'NONE')."""
     t0_s: float | None
+    open_utc_ns: int
+    """UTC time the log was opened [ns since the epoch]: the log time of the first record."""
+    live: LiveSpec | None = None
+    """Also stream every message to a Foxglove WebSocket server there (None: no)."""
 
     @classmethod
     def build(
@@ -110,6 +123,7 @@ class LogSpec:
         decimate: Mapping[str, int] | None = None,
         compression: str = "zstd",
         t0_s: float | None = None,
+        live: LiveSpec | None = None,
     ) -> LogSpec:
         """Check the recorder arguments (see :class:`~app.recording.ProcessRecorder`)."""
         cfg = _parse_config(config_yaml)
@@ -121,7 +135,11 @@ class LogSpec:
         session = _session_metadata(cfg.rig, cfg.experiment.name, metadata or {})
         mount = msgs.MountChain.from_config(cfg)
         t0 = None if t0_s is None else float(t0_s)
-        return cls(Path(path), config_yaml, session, mount, dec, compression.upper(), t0)
+        if live is not None and not (isinstance(live.port, int) and 0 <= live.port <= 65535):
+            raise RecordingError(f"live port must be 0..65535, got {live.port!r}")
+        opened = time.time_ns()
+        comp = compression.upper()
+        return cls(Path(path), config_yaml, session, mount, dec, comp, t0, opened, live)
 
 
 class LogSink:
@@ -138,6 +156,7 @@ class LogSink:
         """MCAP messages written."""
         self._channels: dict[str, int] = {}
         self._t0_s: float | None = None
+        self._t0_utc_ns = 0
         self._n_cycles = 0
         self._chunk_first_ns: int | None = None
         """Log time of the open chunk's first message (None: no open chunk)."""
@@ -145,6 +164,8 @@ class LogSink:
         """time.monotonic() at the open chunk's first message [s]."""
         self.last_t_s = math.nan
         """Sample time of the last record written [s]."""
+        self.live: LiveStream | None = None
+        """The Foxglove WebSocket server (spec.live), until close_live()."""
         try:
             self._file = open(spec.path, "wb")  # noqa: SIM115 - closed by finish()
         except OSError as exc:
@@ -157,8 +178,11 @@ class LogSink:
         wall_ns = time.time_ns()
         data = spec.config_yaml.encode("utf-8")
         self._mcap.add_attachment(wall_ns, wall_ns, ch.CONFIG_ATTACHMENT, "application/yaml", data)
-        if spec.t0_s is not None:
-            self._set_t0(spec.t0_s)
+        if spec.live is not None:
+            try:
+                self.live = LiveStream(spec.live)
+            except RecordingError as exc:  # the log matters more than the live view
+                log.warning("%s; logging without it", exc)
 
     def write(self, item: Item) -> None:
         """Write one record: a CycleRecord, an Event or a (t_s, parameters) pair."""
@@ -187,9 +211,16 @@ class LogSink:
         self._mcap.flush()
         self._chunk_first_ns = None
 
+    def close_live(self) -> None:
+        """Stop the live stream (the log goes on)."""
+        live, self.live = self.live, None
+        if live is not None:
+            live.close()
+
     def finish(self) -> None:
-        """Write the summary and footer, close the file."""
+        """Write the summary and footer, close the file (and the live stream)."""
         try:
+            self.close_live()
             self._mcap.finish()
         finally:
             self._file.close()
@@ -204,18 +235,24 @@ class LogSink:
             self._emit(topic, ns, msg, seq)
         self.last_t_s = rec.t_s
 
-    def _set_t0(self, t0_s: float) -> None:
-        self._t0_s = t0_s
-        self._mcap.add_metadata(ch.TIME_METADATA, {"t0_s": repr(t0_s)})
+    def _set_t0(self, t_first_s: float) -> None:
+        """Fix t0_s and t0_utc_ns at the first record (sample time t_first_s [s])."""
+        t0 = self.spec.t0_s
+        finite = math.isfinite(t_first_s)
+        if t0 is None:
+            t0 = min(0.0, float(math.floor(t_first_s))) if finite else 0.0
+        ahead_ns = round((t_first_s - t0) * 1e9) if finite and t_first_s >= t0 else 0
+        self._t0_s, self._t0_utc_ns = t0, self.spec.open_utc_ns - ahead_ns
+        meta = {"t0_s": repr(t0), "t0_utc_ns": str(self._t0_utc_ns)}
+        self._mcap.add_metadata(ch.TIME_METADATA, meta)
 
     def _time_ns(self, t_s: float) -> int:
-        t0 = self._t0_s
-        if t0 is None:
-            t0 = min(0.0, float(math.floor(t_s))) if math.isfinite(t_s) else 0.0
-            self._set_t0(t0)
-        return msgs.time_ns(t_s, t0)
+        if self._t0_s is None:
+            self._set_t0(t_s)
+        assert self._t0_s is not None
+        return msgs.time_ns(t_s, self._t0_s, self._t0_utc_ns)
 
-    def _emit(self, topic: str, ns: int, msg: dict[str, Any], seq: int = 0) -> None:
+    def _emit(self, topic: str, ns: int, msg: bytes, seq: int = 0) -> None:
         """One message; ``seq`` is the cycle index (mod 2**32) on per-cycle topics."""
         cid = self._channels.get(topic)
         if cid is None:
@@ -226,14 +263,18 @@ class LogSink:
         elif ns - first >= FLUSH_S * 1e9:
             self._close_chunk()
             self._chunk_first_ns, self._chunk_wall_s = ns, time.monotonic()
-        self._mcap.add_message(cid, log_time=ns, data=encode(msg), publish_time=ns, sequence=seq)
+        self._mcap.add_message(cid, log_time=ns, data=msg, publish_time=ns, sequence=seq)
         self.messages += 1
+        if self.live is not None:
+            self.live.log(topic, ns, msg)
 
     def _register(self, topic: str) -> int:
         name = ch.TOPICS[topic]
         sid = self._mcap.register_schema(name, ch.SCHEMA_ENCODING, ch.schema_bytes(name))
         cid = self._mcap.register_channel(topic, ch.MESSAGE_ENCODING, sid)
         self._channels[topic] = cid
+        if self.live is not None:
+            self.live.channel(topic, name, ch.MESSAGE_ENCODING, ch.schema_bytes(name))
         self._mcap.add_metadata(
             f"{ch.CHANNEL_METADATA_PREFIX}{cid}",
             {"topic": topic, "schema_id": str(sid), "schema_name": name},

@@ -69,3 +69,58 @@ def params() -> list[tuple[float, dict[str, object]]]:
         (0.0, {"m": [6.0, 6.0, 6.0, 0.3, 0.3, 0.3], "K": [0.0] * 6, "gravity_m_s2": 9.8e-6}),
         (0.015, {"C": [1.5, 1.5, 1.5, 0.1, 0.1, 0.1], "tilt_deg": 10.0}),
     ]
+
+
+def _smooth_body(t: float, rng: np.random.Generator) -> BodyTruth:
+    s = np.sin(t * np.arange(1, 19))
+    return BodyTruth(
+        p_B_W=0.3 + 0.01 * s[:3],
+        quat_W_B=np.array([1.0, 0.0, 0.0, 0.0]) + 1e-3 * s[:4],
+        twist_B_W=0.1 * s[:6],
+        q_limbs_rad=s,
+        foot_force_W=np.maximum(s.reshape(6, 3), 0.0),
+        com_W=0.3 + 0.01 * s[3:6],
+        vcom_W=0.1 * s[6:9] + 1e-4 * rng.standard_normal(3),
+    )
+
+
+def smooth_cycles(n: int, seed: int = 7, reference_until: int = 150) -> list[CycleRecord]:
+    """n cycles of smooth signals plus sensor-like noise, truth throughout, the reference
+    world for the first ``reference_until`` (the records of data/json_log_v1.mcap)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        t = i * 1e-3
+        s = np.sin(t * np.arange(1, 8))
+        wrench_raw_S = s[:6] + 0.006 * rng.standard_normal(6)
+        wrench_comp_B_W = s[:6] + 0.006 * rng.standard_normal(6)
+        truth = _smooth_body(t, rng)
+        reference = _smooth_body(t, rng)
+        out.append(
+            CycleRecord(
+                t_s=t,
+                wrench_raw_S=wrench_raw_S,
+                wrench_comp_B_W=wrench_comp_B_W,
+                q_arm_rad=s,
+                qd_arm_rad_s=s,
+                qd_cmd_rad_s=s,
+                p_tip_W=0.5 + 0.01 * s[:3],
+                quat_W_tip=np.array([0.0, 1.0, 0.0, 0.0]),
+                dx=0.01 * s[:6],
+                v=0.1 * s[:6],
+                twist_cmd_W=0.1 * s[:6],
+                safety_state="RUNNING",
+                truth=truth,
+                reference=reference if i < reference_until else None,
+                q_arm_true_rad=s,
+                extra={"energy_J": float(s[0])},
+            )
+        )
+    return out
+
+
+def json_fixture_items() -> list[object]:
+    """Every record of data/json_log_v1.mcap in writing order (parameters, 101 cycles,
+    the events, the other cycles)."""
+    recs = smooth_cycles(200)
+    return [params()[0], *recs[:101], *events(), *recs[101:]]

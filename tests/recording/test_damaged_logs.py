@@ -16,7 +16,7 @@ from app.config import Config, to_yaml
 from app.errors import RecordingError
 from app.recording import ProcessRecorder, export_csv, read_log
 from app.recording.recover import recover
-from app.recording.sink import CHUNK_SIZE
+from app.recording.sink import FLUSH_S
 from app.types.telemetry import CycleRecord
 from tests.recording import synth
 
@@ -48,8 +48,8 @@ def _assert_prefix(log_path: Path, recs: list[CycleRecord], whole: bool = False)
 
 @pytest.fixture(scope="module")
 def many() -> list[CycleRecord]:
-    # enough cycles for several chunks
-    return synth.cycles(3 * CHUNK_SIZE // 4000)
+    # enough cycles for several chunks: one closes every FLUSH_S of sample time (1 ms a cycle)
+    return synth.cycles(round(3.5 * FLUSH_S * 1000))
 
 
 def test_log_of_a_writer_that_never_finished_is_readable(

@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 
 from app.config import Config, to_yaml
 from app.errors import RecordingError
-from app.recording import ProcessRecorder, read_log
+from app.recording import ProcessRecorder, proto, read_log
 from app.recording import ring as rg
 from app.recording.sink import CHUNK_SIZE, LogSink, LogSpec
 from app.types.results import to_builtins
@@ -76,17 +76,38 @@ def _write_direct(path: Path, items: list[tuple[str, Any]], **kw: Any) -> None:
     sink.finish()
 
 
-def _messages(path: Path) -> list[tuple[str, int, int, int, bytes]]:
+def _untimed(msg: Any) -> Any:
+    """A decoded message without its timestamps (UTC times differ between two logs)."""
+    if isinstance(msg, dict):
+        return {k: _untimed(v) for k, v in msg.items() if k != "timestamp"}
+    if isinstance(msg, list):
+        return [_untimed(v) for v in msg]
+    return msg
+
+
+def _messages(path: Path) -> list[tuple[str, int, int, int, str]]:
+    """(topic, log and publish time from t0_utc_ns [ns], sequence, message without its
+    timestamps as text: NaN compares equal)."""
+    t0 = read_log(path).t0_utc_ns
     with open(path, "rb") as f:
         return [
-            (c.topic, m.log_time, m.publish_time, m.sequence, bytes(m.data))
-            for _, c, m in make_reader(f).iter_messages()
+            (
+                c.topic,
+                m.log_time - t0,
+                m.publish_time - t0,
+                m.sequence,
+                repr(
+                    _untimed(proto.to_dict(proto.message_class(s.name, s.data).FromString(m.data)))
+                ),
+            )
+            for s, c, m in make_reader(f).iter_messages()
         ]
 
 
 def _metadata(path: Path) -> dict[str, dict[str, str]]:
     meta = read_log(path).metadata
     meta["mgemu.session"].pop("start_time_utc")
+    meta["mgemu.time"].pop("t0_utc_ns")
     return meta
 
 
@@ -106,7 +127,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_log_is_message_for_message_the_sinks(tmp_path: Path, case: str) -> None:
-    """The same inputs give the same messages (topic, times, sequence, JSON bytes), in
+    """The same inputs give the same messages (topic, times, sequence, contents), in
     the same order, and the same metadata as a LogSink fed directly in this process."""
     kw, shift = CASES[case]
     items = [(k, _shifted(k, x, shift)) for k, x in _inputs()]

@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 
 from app.config import Config, to_yaml, validate
 from app.errors import RecordingError
-from app.recording import ProcessRecorder, read_log
+from app.recording import ProcessRecorder, proto, read_log
 from app.recording.codec import decode, encode
 from app.types.telemetry import CycleRecord
 from tests.recording import synth
@@ -139,19 +139,22 @@ def test_config_metadata_and_attachment(log_path: Path) -> None:
 
 
 def test_times_are_sample_times(log_path: Path, recs: list[CycleRecord]) -> None:
-    """publish_time == log_time == round(t_s * 1e9) and 'timestamp' holds the same time."""
-    times = {round(r.t_s * 1e9) for r in recs} | {round(e.t_s * 1e9) for e in synth.events()}
-    times |= {round(t * 1e9) for t, _ in synth.params()}
+    """publish_time == log_time == t0_utc_ns + round((t_s - t0_s) * 1e9), 'timestamp'
+    holds the same time and t_s the sample time."""
+    log = read_log(log_path)
+    t0, t0_ns = log.t0_s, log.t0_utc_ns
+    sample = [r.t_s for r in recs] + [e.t_s for e in synth.events()]
+    times = {t0_ns + round((t - t0) * 1e9) for t in sample + [t for t, _ in synth.params()]}
     n = 0
     with open(log_path, "rb") as f:
-        for _, chan, m in make_reader(f).iter_messages():
-            msg = decode(m.data)
+        for s, chan, m in make_reader(f).iter_messages():
+            msg = proto.to_dict(proto.message_class(s.name, s.data).FromString(m.data))
             assert m.publish_time == m.log_time and m.log_time in times, chan.topic
             stamps = [msg.get("timestamp")] + [t["timestamp"] for t in msg.get("transforms", [])]
             for ts in filter(None, stamps):
-                assert ts["sec"] * 10**9 + ts["nsec"] == m.log_time
+                assert ts["seconds"] * 10**9 + ts["nanos"] == m.log_time
             if "t_s" in msg:
-                assert round(msg["t_s"] * 1e9) == m.log_time
+                assert t0_ns + round((msg["t_s"] - t0) * 1e9) == m.log_time
             n += 1
     assert n == sum(read_log(log_path).message_counts.values()) > 5 * N
 
@@ -169,14 +172,15 @@ def test_topics_and_schema_names(log_path: Path) -> None:
 
 
 def test_non_finite_values_read_back_as_nan(tmp_path: Path) -> None:
-    """NaN and infinity are written as JSON null and read back as NaN, neighbours intact."""
+    """NaN and infinity read back as written (JSON logs wrote both as null: NaN),
+    neighbours intact."""
     rec = synth.cycles(1)[0]
     w = rec.wrench_raw_S.copy()
     w[1], w[4] = np.nan, np.inf
     bad = dataclasses.replace(rec, wrench_raw_S=w)
     _write(tmp_path / "nan.mcap", [bad])
     got = read_log(tmp_path / "nan.mcap").cycles().wrench_raw_S[0]
-    assert np.isnan(got[[1, 4]]).all()
+    assert np.isnan(got[1]) and got[4] == np.inf
     np.testing.assert_array_equal(got[[0, 2, 3, 5]], w[[0, 2, 3, 5]])
 
 
@@ -222,9 +226,10 @@ def test_negative_experiment_time_is_offset_by_t0(
         for r in recs:
             rec.write_cycle(r)
     log = read_log(tmp_path / "neg.mcap")
-    assert log.t0_s == want_t0 and log.metadata["mgemu.time"] == {"t0_s": repr(want_t0)}
+    meta = log.metadata["mgemu.time"]
+    assert log.t0_s == want_t0 and meta == {"t0_s": repr(want_t0), "t0_utc_ns": meta["t0_utc_ns"]}
     np.testing.assert_array_equal(log.cycles().t_s, [r.t_s for r in recs])
     tf = log.series("/tf")
-    want_ns = [round((r.t_s - want_t0) * 1e9) for r in recs]
+    want_ns = [log.t0_utc_ns + round((r.t_s - want_t0) * 1e9) for r in recs]
     np.testing.assert_array_equal(tf["log_time_ns"], want_ns)
     np.testing.assert_allclose(tf["t_s"], [r.t_s for r in recs], rtol=0, atol=1e-12)

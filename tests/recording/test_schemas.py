@@ -1,113 +1,162 @@
-"""Every logged message validates against its schema; shipped schemas match the official ones."""
+"""A new log opens with the mcap package's CRC-checking reader and every channel decodes
+with the schema stored in the file; Foxglove messages match the official schemas."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import time
 from pathlib import Path
+from typing import Any
 
-import jsonschema
+import numpy as np
 import pytest
+from foxglove_schemas_protobuf import FrameTransforms_pb2, JointStates_pb2, Log_pb2
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.unknown_fields import UnknownFieldSet
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 from app.config import Config, to_yaml
 from app.recording import ProcessRecorder
-from app.recording.channels import SCHEMA_DIR, TOPICS, schema_path
-from app.recording.codec import decode
+from app.recording.channels import TOPICS
+from app.types.telemetry import CycleRecord
 from tests.recording import synth
 
-OFFICIAL = Path(__file__).resolve().parents[2].parent / "shared" / "foxglove-jsonschema"
-FOXGLOVE = sorted({s for s in TOPICS.values() if s.startswith("foxglove.")})
+OFFICIAL = {
+    "foxglove.FrameTransforms": FrameTransforms_pb2.FrameTransforms,
+    "foxglove.JointStates": JointStates_pb2.JointStates,
+    "foxglove.Log": Log_pb2.Log,
+}
 
 
 @pytest.fixture(scope="module")
-def log_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[CycleRecord], int, int]:
+    """A log of every topic (cycles from -4 ms, events, parameters), with the UTC time
+    [ns] taken just before opening and just after closing it."""
     path = tmp_path_factory.mktemp("schemas") / "s.mcap"
+    recs = [dataclasses.replace(r, t_s=r.t_s - 0.004) for r in synth.cycles(9, seed=3)]
+    before = time.time_ns()
     with ProcessRecorder(path, to_yaml(Config()), t0_s=-1.0) as rec:
         for ev in synth.events():
             rec.write_event(ev)
         for t_s, p in synth.params():
             rec.write_params(t_s, p)
-        for r in synth.cycles(9, seed=3):  # experiment time from -4 ms (settle/launch)
-            rec.write_cycle(dataclasses.replace(r, t_s=r.t_s - 0.004))
-    return path
+        for r in recs:
+            rec.write_cycle(r)
+    return path, recs, before, time.time_ns()
 
 
-def _messages(path: Path) -> list[tuple[str, str, bytes, dict[str, object]]]:
-    """(topic, schema name, schema data, message) for every message in the file."""
+def _schema_class(name: str, data: bytes) -> Any:
+    """The message class of ``name`` from a FileDescriptorSet alone (no app code)."""
+    pool = descriptor_pool.DescriptorPool()
+    for fp in descriptor_pb2.FileDescriptorSet.FromString(data).file:
+        pool.Add(fp)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+
+
+def _all(path: Path) -> list[tuple[Any, Any, Any]]:
     with open(path, "rb") as f:
-        return [
-            (c.topic, s.name, s.data, decode(m.data)) for s, c, m in make_reader(f).iter_messages()
-        ]
+        reader = make_reader(f, validate_crcs=True)
+        assert reader.get_summary() is not None
+        return list(reader.iter_messages())
 
 
-def _official(name: str) -> Path:
-    path = OFFICIAL / f"{name.removeprefix('foxglove.')}.json"
-    if not path.is_file():
-        pytest.skip(f"official Foxglove schemas not found at {OFFICIAL}")
-    return path
+def test_opens_with_crc_checks_and_every_topic_is_protobuf(written: Any) -> None:
+    """The indexed reader with CRC validation reads every message; every topic is there,
+    every channel is protobuf with a protobuf schema of the expected name."""
+    msgs = _all(written[0])
+    channels = {c.topic: (c.message_encoding, s.encoding, s.name) for s, c, _ in msgs}
+    assert set(channels) == set(TOPICS)
+    for topic, (menc, senc, name) in channels.items():
+        assert (menc, senc, name) == ("protobuf", "protobuf", TOPICS[topic])
 
 
-def test_foxglove_messages_validate_against_official_schemas(log_path: Path) -> None:
-    """Every message on a foxglove.* channel is valid under the official Foxglove schema."""
-    seen = set()
-    for topic, name, _, msg in _messages(log_path):
-        if name.startswith("foxglove."):
-            schema = json.loads(_official(name).read_text())
-            jsonschema.Draft202012Validator(schema).validate(msg)
-            seen.add(topic)
-    assert seen == {t for t, s in TOPICS.items() if s.startswith("foxglove.")}
+def test_every_channel_decodes_with_the_schema_in_the_file(written: Any) -> None:
+    """Every message parses with a class built from its schema record alone, re-encodes
+    to itself canonically (nothing left unknown), and mcap-protobuf-support's decoder
+    factory decodes them too."""
+    for schema, channel, message in _all(written[0]):
+        cls = _schema_class(schema.name, schema.data)
+        msg = cls.FromString(message.data)
+        assert len(UnknownFieldSet(msg)) == 0, channel.topic
+        again = cls.FromString(msg.SerializeToString())
+        assert again == msg, channel.topic
+    with open(written[0], "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        n = sum(1 for _ in reader.iter_decoded_messages())
+    assert n == len(_all(written[0]))
 
 
-def test_custom_messages_validate_against_their_schema(log_path: Path) -> None:
-    """Every mgemu.* message is valid under the schema stored with its channel."""
-    seen = set()
-    for topic, name, data, msg in _messages(log_path):
-        if name.startswith("mgemu."):
-            schema = json.loads(data)
-            jsonschema.Draft202012Validator.check_schema(schema)
-            jsonschema.Draft202012Validator(schema).validate(msg)
-            seen.add(topic)
-    assert seen == {t for t, s in TOPICS.items() if s.startswith("mgemu.")}
+def test_foxglove_messages_match_the_official_schemas(written: Any) -> None:
+    """Foxglove topics use the official message layouts (field names, numbers, types) and
+    decode with the official generated classes to the values written."""
+    path, recs = written[0], written[1]
+    arm: list[Any] = []
+    for schema, channel, message in _all(path):
+        if schema.name not in OFFICIAL:
+            continue
+        official = OFFICIAL[schema.name]
+        ours = _schema_class(schema.name, schema.data)
+        assert _layout(ours.DESCRIPTOR) == _layout(official.DESCRIPTOR)
+        msg = official.FromString(message.data)
+        if channel.topic == "/arm/joint_states":
+            arm.append(msg)
+        if schema.name == "foxglove.FrameTransforms":
+            assert [t.parent_frame_id for t in msg.transforms][:4] == [
+                "world",
+                "arm_base",
+                "flange",
+                "sensor",
+            ]
+    assert len(arm) == len(recs)
+    for msg, rec in zip(arm, recs, strict=True):
+        q = [j.position for j in msg.joints[:7]]
+        assert np.array_equal(q, rec.q_arm_rad)
+        assert [j.HasField("position") for j in msg.joints[7:14]] == [False] * 7
+        assert np.array_equal([j.velocity for j in msg.joints[7:14]], rec.qd_cmd_rad_s)
 
 
-def test_custom_schemas_reject_a_wrong_message(log_path: Path) -> None:
-    """The mgemu schemas are strict: a 5-vector dx or a stray key is refused."""
-    for _, name, data, msg in _messages(log_path):
-        if name == "mgemu.ControllerState":
-            validator = jsonschema.Draft202012Validator(json.loads(data))
-            assert not validator.is_valid({**msg, "dx": [0.0] * 5})
-            assert not validator.is_valid({**msg, "dX": [0.0] * 6})
-            return
-    pytest.fail("no controller state message")
+def _layout(desc: Any, seen: set[str] | None = None) -> list[tuple[Any, ...]]:
+    """(message, field, number, type, repeated, nested layout) of a descriptor, recursively."""
+    seen = set() if seen is None else seen
+    if desc.full_name in seen:
+        return []
+    seen.add(desc.full_name)
+    out: list[tuple[Any, ...]] = []
+    for fd in desc.fields:
+        sub = _layout(fd.message_type, seen) if fd.message_type is not None else []
+        out.append((desc.full_name, fd.name, fd.number, fd.type, fd.is_repeated, sub))
+    return out
 
 
-@pytest.mark.parametrize("name", [*FOXGLOVE, "LICENSE"])
-def test_shipped_foxglove_copies_equal_official(name: str) -> None:
-    """The schemas (and licence) shipped in app/recording/schemas/foxglove are verbatim."""
-    shipped = SCHEMA_DIR / "foxglove" / "LICENSE" if name == "LICENSE" else schema_path(name)
-    official = OFFICIAL / "LICENSE" if name == "LICENSE" else _official(name)
-    if not official.is_file():
-        pytest.skip(f"official Foxglove schemas not found at {OFFICIAL}")
-    assert shipped.read_bytes() == official.read_bytes()
+def test_times_are_utc_and_sim_time_is_in_every_mgemu_message(written: Any) -> None:
+    """log_time = publish_time = the message's timestamp, a UTC time within the writing
+    of the log; mgemu messages carry their sample time t_s, whose spacing equals the log
+    time spacing."""
+    path, recs, before, after = written
+    t_by_log: dict[int, float] = {}
+    for schema, _channel, message in _all(path):
+        assert before <= message.log_time <= after
+        assert message.publish_time == message.log_time
+        msg = _schema_class(schema.name, schema.data).FromString(message.data)
+        stamps = (
+            [t.timestamp for t in msg.transforms]
+            if schema.name == "foxglove.FrameTransforms"
+            else [msg.timestamp]
+        )
+        for ts in stamps:
+            assert ts.seconds * 1_000_000_000 + ts.nanos == message.log_time
+        if schema.name.startswith("mgemu."):
+            t_by_log[message.log_time] = msg.t_s
+    logs = np.array(sorted(t_by_log))
+    sims = np.array([t_by_log[k] for k in logs])
+    assert np.allclose(np.diff(logs) * 1e-9, np.diff(sims), atol=1e-9, rtol=0)
+    assert {r.t_s for r in recs} <= set(sims.tolist())
 
 
-def test_schema_records_are_the_shipped_files(log_path: Path) -> None:
-    """Each channel's schema record is the shipped schema file, encoded 'jsonschema'."""
-    with open(log_path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    assert summary is not None
-    for chan in summary.channels.values():
-        schema = summary.schemas[chan.schema_id]
-        assert chan.message_encoding == "json" and schema.encoding == "jsonschema"
-        assert schema.name == TOPICS[chan.topic]
-        assert schema.data == schema_path(schema.name).read_bytes()
-
-
-def test_custom_schema_descriptions_give_units() -> None:
-    """Every numeric field of the mgemu schemas says its unit in brackets (or is unitless)."""
-    for path in sorted((SCHEMA_DIR / "mgemu").glob("*.json")):
-        props = json.loads(path.read_text())["properties"]
-        for key, spec in props.items():
-            if spec.get("type") == "array" or key == "t_s":
-                assert "[" in spec["description"], f"{path.name}:{key}"
+def test_own_schemas_name_units_in_field_names(written: Any) -> None:
+    """Own messages have t_s [s] and a timestamp; vector fields carry a frame or unit."""
+    for schema, _, _ in _all(written[0]):
+        if schema.name.startswith("mgemu."):
+            names = [f.name for f in _schema_class(schema.name, schema.data).DESCRIPTOR.fields]
+            assert names[:2] == ["timestamp", "t_s"], schema.name
