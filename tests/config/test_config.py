@@ -241,7 +241,7 @@ def test_cli_serve_host_is_not_parsed_as_yaml(host, monkeypatch):
 
     seen = {}
 
-    def fake_serve(cfg, token, log_dir):
+    def fake_serve(cfg, token, log_dir, **_options):
         seen["host"] = cfg.console.host
         return 0
 
