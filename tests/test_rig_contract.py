@@ -6,7 +6,6 @@ drift apart."""
 from __future__ import annotations
 
 import inspect
-import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -23,6 +22,7 @@ from app.types.rig import (
     RigTruth,
     WrenchSample,
 )
+from tests._wait import wait_until
 
 
 def _sim() -> Rig:
@@ -72,15 +72,12 @@ def _protocol_methods(proto: type = Rig) -> dict[str, inspect.Signature]:
 
 
 def _wait_sample(rig: Rig, dt: float) -> WrenchSample:
-    deadline = time.monotonic() + 10.0
-    while True:
+    def sample() -> WrenchSample | None:
         rig.arm.command(np.zeros(7))
         rig.advance(dt)
-        ws = rig.sensor.read()
-        if ws is not None:
-            return ws
-        assert time.monotonic() < deadline, "no F/T sample within 10 s"
-        time.sleep(0.001)
+        return rig.sensor.read()
+
+    return wait_until(sample, what="an F/T sample", poll_s=0.001)
 
 
 def test_every_rig_has_the_whole_protocol_with_its_signatures(rig: Rig) -> None:

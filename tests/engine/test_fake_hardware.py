@@ -1,13 +1,25 @@
-"""The engine driving the fake devices over loopback UDP, through the real drivers."""
+"""The engine driving the fake devices over loopback UDP, through the real drivers.
+
+Real UDP and the fake devices' own threads (marker ``realtime``): the engine ticks on the
+F/T stream (each cycle on a new sample, event-bounded), so a loaded machine cannot make a
+cycle stale; every assertion counts cycles, none measures elapsed time.
+"""
 
 import numpy as np
 import pytest
 
 from app import config
 from app.engine.engine import Engine
-from app.engine.loop import RateLoop
 from app.engine.messages import Command
 from app.errors import ConfigError
+from tests._wait import on_samples, wait_until
+
+pytestmark = pytest.mark.realtime
+
+
+def tick_on_samples(engine: Engine, n: int, until=None) -> int:  # noqa: ANN001
+    """Up to n engine cycles, each on a new F/T sample (the sensor's 1 kHz paces them)."""
+    return on_samples(engine.session.rig.sensor, n, engine.tick, until)
 
 
 @pytest.fixture()
@@ -32,13 +44,10 @@ def test_fake_hardware_session_moves_the_arm(engine):
     the landing velocity, all through the Net F/T and arm-bridge drivers."""
     assert not engine.session.rig.simulated
     assert engine.handle(Command("start")).ok
-    loop = RateLoop(engine.cfg.loop.dt)
-    p_start = None
-    for _ in range(1200):  # settle 0.3 s + launch 0.4 s + 0.5 s of emulation
-        engine.tick()
-        if p_start is None and engine.last is not None:
-            p_start = engine.last.p_tip_W.copy()
-        loop.wait()
+    n = 1200  # settle 0.3 s + launch 0.4 s + 0.5 s of emulation
+    n -= tick_on_samples(engine, n, until=lambda: engine.last is not None)
+    p_start = engine.last.p_tip_W.copy()
+    tick_on_samples(engine, n)
     s = engine.session
     assert s.controller.safety.state.name == "RUNNING", s.controller.safety.reason
     v = engine.last.v
@@ -52,18 +61,12 @@ def test_fake_hardware_estop_stops_the_arm(engine):
     """E-stop on the fake rig: FAULT, the arm is stopped and comes to rest (no command
     moves it), and the world does not step."""
     engine.handle(Command("start"))
-    loop = RateLoop(engine.cfg.loop.dt)
-    for _ in range(500):
-        engine.tick()
-        loop.wait()
+    tick_on_samples(engine, 500)
     assert engine.handle(Command("estop")).ok
     t = engine.session.t_s
     arm = engine.session.rig.arm
-    for _ in range(2000):  # bounded: until the measured joint rates are zero
-        engine.tick()
-        loop.wait()
-        if np.abs(arm.read().qd_rad_s).max() < 1e-9:
-            break
+    # bounded by cycles: until the measured joint rates are zero
+    tick_on_samples(engine, 2000, until=lambda: np.abs(arm.read().qd_rad_s).max() < 1e-9)
     assert engine.state == "FAULT" and engine.session.t_s == t
     np.testing.assert_allclose(arm.read().qd_rad_s, np.zeros(7), atol=1e-9)
 
@@ -84,8 +87,6 @@ def test_free_pacing_is_refused_on_hardware(engine, tmp_path):
 def test_engine_process_runs_the_fake_rig(tmp_path):
     """`mgemu serve --rig fake-hardware`'s engine process starts the fake devices (its own
     children) and streams snapshots."""
-    import time
-
     from app.engine.process import EngineHandle
 
     cfg = config.load(
@@ -95,12 +96,9 @@ def test_engine_process_runs_the_fake_rig(tmp_path):
     h = EngineHandle(cfg, tmp_path)
     h.start()
     try:
-        deadline = time.monotonic() + 60
-        snap = None
-        while snap is None and time.monotonic() < deadline and h.alive:
-            time.sleep(0.1)
-            snap = h.latest_snapshot()
-        assert snap is not None, "no snapshot from the engine process"
+        wait_until(lambda: h.latest_snapshot() is not None or not h.alive, what="a snapshot")
+        snap = h.latest_snapshot()
+        assert snap is not None, "no snapshot from the engine process (it died)"
         assert snap.safety_state in ("RUNNING", "ARMED", "IDLE")
     finally:
         proc = h._proc

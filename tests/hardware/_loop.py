@@ -1,4 +1,12 @@
-"""A minimal engine-like 1 kHz loop over a HardwareRig with the safety supervisor."""
+"""A minimal engine-like 1 kHz loop over a HardwareRig with the safety supervisor.
+
+Two clocks, so that no test depends on how a loaded machine schedules its threads:
+:meth:`MiniLoop.run` is clocked by the F/T stream (each cycle waits, event-bounded, for a
+new sample: no cycle can go stale through jitter), for healthy streaming and for faults
+that arrive *in* samples; :meth:`MiniLoop.run_paced` runs at the period whether samples
+come or not, for outages that last until the loop has faulted (so the stale count is
+exact however slowly the loop gets to run).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +19,7 @@ from app.config import Config
 from app.control.safety import SafetyInputs, SafetyLimits, SafetyState, SafetySupervisor
 from app.hardware.rig import HardwareRig
 from app.model.pa10 import PA10Kinematics
+from tests._wait import on_samples
 
 QD_CMD = np.array([0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
 
@@ -66,7 +75,13 @@ class MiniLoop:
         return c
 
     def run(self, n: int, until_fault: bool = False) -> int:
-        """Run up to n cycles at the period (absolute deadlines); return the cycles run."""
+        """Run up to n cycles, each on a new F/T sample; return the cycles run."""
+        done = (lambda: self.sup.state is SafetyState.FAULT) if until_fault else None
+        return on_samples(self.rig.sensor, n, self.step, until=done)
+
+    def run_paced(self, n: int, until_fault: bool = False) -> int:
+        """Run up to n cycles at the period (absolute deadlines), new sample or not;
+        return the cycles run."""
         next_t = time.perf_counter()
         for i in range(n):
             c = self.step()

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import math
 import socket
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -37,18 +36,11 @@ from app.hardware.arm_bridge import (
 )
 from app.hardware.fake_arm import FakeArm
 from app.hardware.link_budget import ArmLinkBudget, violation
+from tests._wait import BOUND_S, wait_until
 
 from ._wrong_bridges import Q0, StateFromOtherPort
 
-
-def until(cond: Callable[[], object], timeout_s: float = 5.0) -> bool:
-    """Poll cond until it holds or a generous deadline passes."""
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
+pytestmark = pytest.mark.realtime
 
 
 def test_packet_sizes_and_round_trips() -> None:
@@ -136,17 +128,24 @@ def _session_seqs(arm: FakeArm, nonce: int) -> list[tuple[int, int]]:
     return [(c.kind, c.seq) for c in list(arm.received) if c.nonce == nonce]
 
 
+def _acked(bridge: ArmBridge, seq: int) -> bool:
+    """The arm acknowledged command ``seq`` or a later one (serial-number order)."""
+    ack = bridge.link_stats().last_ack_seq
+    return ack == seq or is_newer(ack, seq)
+
+
 def test_state_arrives_and_commands_are_acked(fake_arm: FakeArm, bridge: ArmBridge) -> None:
     """The driver reports the fake's joint angles; commands are acknowledged and applied."""
     s = bridge.read()
     assert np.allclose(s.q_rad, np.radians([0, 30, 0, 60, 0, 90, 0])) and s.status == BRAKED
     assert bridge.release_brakes().status == 0
     qd = np.array([0.2, 0, 0, 0, 0, 0, 0])
-    for _ in range(30):
+    for _ in range(30):  # each command acknowledged, by its sequence number
         bridge.command(qd)
-        bridge.wait_for(lambda s, n=s.seq: s.seq > n, 1.0)
-        s = bridge.read()
+        sent = bridge.link_stats().last_sent_seq
+        wait_until(lambda n=sent: _acked(bridge, n), what=f"the ack of command {sent}")
     assert bridge.command_acked()
+    s = bridge.read()  # newer than the state that acknowledged the last command
     assert s.q_rad[0] > 0.0 and s.qd_rad_s[0] == pytest.approx(0.2)
 
 
@@ -195,13 +194,13 @@ def test_release_refused_while_the_estop_is_held(fake_arm: FakeArm, bridge: ArmB
     """With the E-STOP held, release_brakes() raises at once naming the E-STOP and
     release_blocker() says the same; once it is freed the release works."""
     fake_arm.press_estop()
-    assert bridge.wait_for(lambda s: bool(s.status & ESTOP), 1.0) is not None
+    assert bridge.wait_for(lambda s: bool(s.status & ESTOP), BOUND_S) is not None
     with pytest.raises(HardwareError, match="refused to release the brakes: the hardware E-STOP"):
         bridge.release_brakes()
     blocker = bridge.release_blocker()
     assert blocker is not None and "E-STOP is pressed" in blocker
     fake_arm.press_estop(False)
-    assert bridge.wait_for(lambda s: not s.status & ESTOP, 1.0) is not None
+    assert bridge.wait_for(lambda s: not s.status & ESTOP, BOUND_S) is not None
     assert bridge.release_blocker() is None and bridge.release_brakes().status == 0
 
 
@@ -218,7 +217,7 @@ def test_keepalive_holds_the_lease_of_a_quiet_host() -> None:
         def pings() -> int:
             return sum(k == KIND_PING for k, _ in _session_seqs(arm, drv.nonce))
 
-        assert until(lambda: pings() >= 15)  # >= 1.5 s of keepalives: 3 leases
+        wait_until(lambda: pings() >= 15)  # >= 1.5 s of keepalives: 3 leases
         assert arm.owner == drv.nonce and arm.status == 0 and drv.link_fault() is None
     finally:
         drv.close()
@@ -235,7 +234,7 @@ def test_a_bridge_restart_ends_the_session_with_a_named_fault() -> None:
     arm.stop()
     arm = FakeArm(Q0, port=port).start()
     try:
-        assert until(lambda: drv.link_fault() is not None)
+        wait_until(lambda: drv.link_fault() is not None)
         assert "ended this session" in str(drv.link_fault())
         assert arm.owner == 0  # the old session's PINGs do not claim the new bridge
     finally:
@@ -248,7 +247,7 @@ def test_non_finite_joint_angles_are_dropped_and_named(
 ) -> None:
     """A state with a NaN joint angle never reaches read(); link_fault() names the joint."""
     fake_arm.corrupt_states(3, joint=3)
-    assert until(lambda: bridge.link_stats().non_finite >= 3)
+    wait_until(lambda: bridge.link_stats().non_finite >= 3)
     assert np.all(np.isfinite(bridge.read().q_rad))
     fault = bridge.link_fault()
     assert fault is not None and "non-finite values: joint angles q[3] = nan" in fault
@@ -259,10 +258,10 @@ def test_lost_states_are_counted_and_breach_the_budget(
 ) -> None:
     """Withheld states count as lost (gaps in the state seq) and, beyond 5 % of the last
     second, link_fault() reports the loss budget."""
-    assert until(lambda: bridge.link_stats().window_states >= 100)
+    wait_until(lambda: bridge.link_stats().window_states >= 100)
     assert bridge.link_fault() is None
     fake_arm.drop_states(60)
-    assert until(lambda: bridge.link_stats().lost >= 60)
+    wait_until(lambda: bridge.link_stats().lost >= 60)
     fault = bridge.link_fault()
     assert fault is not None and "of arm bridge states lost or bad" in fault
     assert bridge.link_stats().as_dict()["nonce"] == f"0x{bridge.nonce:016X}"
@@ -299,7 +298,7 @@ def test_quiet_host_brakes_the_arm() -> None:
         bridge.start()
         bridge.release_brakes()
         bridge.command(np.full(7, 0.01))
-        s = bridge.wait_for(lambda s: s.status != 0, 1.0)
+        s = bridge.wait_for(lambda s: s.status != 0, BOUND_S)
         assert s is not None and s.status == BRAKED | WATCHDOG
         assert np.array_equal(s.qd_rad_s, np.zeros(7))
     finally:
@@ -335,9 +334,9 @@ def test_fuzzed_states_never_kill_the_driver(
     for p in packets:
         fake_arm.send_raw(p)
     seq = bridge.read().seq
-    assert bridge.wait_for(lambda s: s.seq > seq, 1.0) is not None
+    assert bridge.wait_for(lambda s: s.seq > seq, BOUND_S) is not None
     assert bridge._thread is not None and bridge._thread.is_alive()
     # A state already in flight when `seq` was read can satisfy the wait before the raw
     # datagrams are processed: wait (bounded) until every bad one has been counted.
     expected = before + sum(len(p) != STATE.size for p in packets)
-    assert until(lambda: bridge.link_stats().bad_packets >= expected, 2.0)
+    wait_until(lambda: bridge.link_stats().bad_packets >= expected)

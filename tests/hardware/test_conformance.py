@@ -17,6 +17,8 @@ from app.hardware.fake_arm import FakeArm
 
 from ._wrong_bridges import Q0, WRONG_BRIDGES
 
+pytestmark = pytest.mark.realtime
+
 DOC = Path(__file__).resolve().parents[2] / "docs" / "arm_bridge_protocol.md"
 
 

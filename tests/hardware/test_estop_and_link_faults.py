@@ -7,7 +7,7 @@ from __future__ import annotations
 import logging
 import socket
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +17,6 @@ from app import config
 from app.config import Config, with_values
 from app.engine import session as session_mod
 from app.engine.engine import Engine
-from app.engine.loop import RateLoop
 from app.engine.messages import Command
 from app.engine.session import Session
 from app.errors import ConfigError
@@ -33,20 +32,13 @@ from app.hardware.fake_arm import FakeArm
 from app.hardware.fake_netft import FakeNetFT
 from app.hardware.netft import NetFTDriver
 from app.hardware.rig import HardwareRig, payload_wrench_fn, start_fake_hardware
+from tests._wait import BOUND_S, on_samples, wait_until
 
 from .conftest import ARM_MISSED_CYCLES
 
+pytestmark = pytest.mark.realtime
+
 STATUS = 0x80020000
-
-
-def until(cond: Callable[[], object], timeout_s: float = 5.0) -> bool:
-    """Poll cond until it holds or a generous deadline passes."""
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 def _cfg(*overrides: str) -> Config:
@@ -94,7 +86,7 @@ def test_a_foreign_sender_cannot_move_the_arm_after_estop(fake_rig: HardwareRig)
     arm = fake_rig.arm
     assert isinstance(arm, ArmBridge)
     arm.brake()  # what Engine._cmd_estop does on a bridge
-    assert arm.wait_for(lambda s: bool(s.status & BRAKED), 1.0) is not None
+    assert arm.wait_for(lambda s: bool(s.status & BRAKED), BOUND_S) is not None
     q0 = fake_arm.q_rad()
     before = fake_arm.foreign_datagrams
     pkts = _foreign_datagrams(0x5EED, arm.link_stats().last_sent_seq + 1, 200)
@@ -102,7 +94,7 @@ def test_a_foreign_sender_cannot_move_the_arm_after_estop(fake_rig: HardwareRig)
         for p in pkts:
             s.sendto(p, (fake_arm.host, fake_arm.command_port))
         # bounded wait until the fake has judged every one of them
-        assert until(lambda: fake_arm.foreign_datagrams >= before + len(pkts))
+        wait_until(lambda: fake_arm.foreign_datagrams >= before + len(pkts))
     assert np.array_equal(fake_arm.q_rad(), q0)
     assert fake_arm.status & BRAKED and fake_arm.owner == arm.nonce
     assert arm.link_fault() is None
@@ -122,7 +114,7 @@ def test_a_foreign_sender_cannot_move_a_holding_arm(fake_rig: HardwareRig) -> No
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         for p in pkts:
             s.sendto(p, (fake_arm.host, fake_arm.command_port))
-        assert until(lambda: fake_arm.foreign_datagrams >= before + len(pkts))
+        wait_until(lambda: fake_arm.foreign_datagrams >= before + len(pkts))
     assert np.array_equal(fake_arm.q_rad(), q0) and fake_arm.status == 0
     assert fake_arm.commands_received == velocities  # none was taken as the session's
 
@@ -164,10 +156,8 @@ def engine_on_fakes(
 
 
 def _run(engine: Engine, n: int) -> None:
-    loop = RateLoop(engine.cfg.loop.dt)
-    for _ in range(n):
-        engine.tick()
-        loop.wait()
+    """n engine cycles, each on a new F/T sample."""
+    on_samples(engine.session.rig.sensor, n, engine.tick)  # type: ignore[attr-defined]
 
 
 def test_estop_brakes_and_a_held_estop_refuses_the_acknowledgement(
@@ -180,11 +170,11 @@ def test_estop_brakes_and_a_held_estop_refuses_the_acknowledgement(
     assert engine.handle(Command("start")).ok
     _run(engine, 100)
     assert engine.handle(Command("estop")).ok
-    assert until(lambda: fake_arm.status & BRAKED)
+    wait_until(lambda: fake_arm.status & BRAKED)
     old_nonce = fake_arm.owner
     fake_arm.press_estop()
     arm = engine.session.rig.arm
-    assert until(lambda: arm.release_blocker() is not None)  # type: ignore[attr-defined]
+    wait_until(lambda: arm.release_blocker() is not None)  # type: ignore[attr-defined]
     reply = engine.handle(Command("ack_fault"))
     assert not reply.ok and "cannot acknowledge the fault" in reply.message
     assert "E-STOP is pressed" in reply.message
@@ -192,7 +182,7 @@ def test_estop_brakes_and_a_held_estop_refuses_the_acknowledgement(
     _run(engine, 20)  # the engine goes on: no exception, still braked
     assert fake_arm.status & BRAKED and fake_arm.owner == old_nonce
     fake_arm.press_estop(False)
-    assert until(lambda: arm.release_blocker() is None)  # type: ignore[attr-defined]
+    wait_until(lambda: arm.release_blocker() is None)  # type: ignore[attr-defined]
     assert engine.handle(Command("ack_fault")).ok
     assert engine.handle(Command("reset")).ok  # acknowledge, then Reset: a new session
     assert fake_arm.owner not in (0, old_nonce) and fake_arm.status == 0
@@ -208,7 +198,7 @@ def test_non_finite_joint_angles_fault_by_name(
     _run(engine, 50)
     fake_arm.corrupt_states(5, joint=2)
     arm = engine.session.rig.arm
-    assert until(lambda: arm.link_fault() is not None)  # type: ignore[attr-defined]
+    wait_until(lambda: arm.link_fault() is not None)  # type: ignore[attr-defined]
     _run(engine, 2)
     sup = engine.session.controller.safety
     assert sup.state.name == "FAULT" and "joint angles q[2] = nan" in sup.reason
@@ -222,12 +212,7 @@ def test_non_finite_joint_angles_fault_by_name(
 
 def _step_on_samples(session: Session, sensor: NetFTDriver, n: int) -> None:
     """n cycles, each on a new F/T sample (no stale data whatever the machine's load)."""
-    seq = None
-    for _ in range(n):
-        s = sensor.wait_for_sample(seq, 1.0)
-        assert s is not None
-        seq = s.seq
-        session.step()
+    on_samples(sensor, n, session.step)
 
 
 def test_a_one_record_status_fault_between_cycles_faults(fake_rig: HardwareRig) -> None:
@@ -242,8 +227,8 @@ def test_a_one_record_status_fault_between_cycles_faults(fake_rig: HardwareRig) 
     assert s.controller.safety.state.name == "RUNNING", s.controller.safety.reason
     n = sensor.stats().status_faults
     fake_ft.saturate("Fz", 1, status=STATUS)
-    assert until(lambda: sensor.stats().status_faults > n)
-    assert sensor.wait_for_sample(sensor.read().seq, 1.0) is not None  # type: ignore[union-attr]
+    wait_until(lambda: sensor.stats().status_faults > n)
+    assert sensor.wait_for_sample(sensor.read().seq, BOUND_S) is not None  # type: ignore[union-attr]
     latest = sensor.read()
     assert latest is not None and latest.status == 0  # the latest sample alone is healthy
     s.step()

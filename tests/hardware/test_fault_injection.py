@@ -1,4 +1,8 @@
-"""Injected device faults reach the safety supervisor, and the arm command goes to zero."""
+"""Injected device faults reach the safety supervisor, and the arm command goes to zero.
+
+Real UDP on loopback with the fake devices' own threads (marker ``realtime``); every
+assertion counts cycles and samples, none elapsed time (see tests/hardware/_loop.py).
+"""
 
 from __future__ import annotations
 
@@ -9,12 +13,20 @@ from app.config import Config, with_values
 from app.control.safety import SafetyState
 from app.hardware.arm_bridge import BRAKED, WATCHDOG
 from app.hardware.rig import HardwareRig, start_fake_hardware
+from tests._wait import BOUND_S
 
 from ._loop import MiniLoop
+
+pytestmark = pytest.mark.realtime
 
 STALE = 60
 """stale_cycles for these tests: large enough that scheduling jitter on a loaded
 2-core machine never trips it, small next to the injected outages."""
+OUTAGE = 10**9
+"""Records an injected drop or corruption lasts: past the end of the test, so the outage
+is still on however slowly the loop reaches its stale_cycles-th cycle."""
+OUTAGE_S = 3600.0
+"""The same for an injected delay [s]."""
 
 
 def _cfg() -> Config:
@@ -33,12 +45,13 @@ def _healthy_then(rig: HardwareRig) -> MiniLoop:
     return loop
 
 
-def _assert_arm_zeroed(rig: HardwareRig, loop: MiniLoop) -> None:
-    loop.run(10)  # the loop keeps sending the gated (zero) command
+def _assert_arm_zeroed(rig: HardwareRig, loop: MiniLoop, stream_out: bool = False) -> None:
+    """The loop keeps sending the gated (zero) command; the arm applies it and stops."""
+    (loop.run_paced if stream_out else loop.run)(10)
     _, fake_arm = _fakes(rig)
+    s = rig.arm.wait_for(lambda s: not np.any(s.qd_rad_s), BOUND_S)
+    assert s is not None, "the arm did not stop"
     assert np.array_equal(fake_arm.last_command_qd, np.zeros(7))
-    s = rig.arm.wait_for(lambda s: not np.any(s.qd_rad_s), 1.0)
-    assert s is not None
 
 
 def test_healthy_streaming_passes_commands(rig: HardwareRig) -> None:
@@ -51,20 +64,20 @@ def test_healthy_streaming_passes_commands(rig: HardwareRig) -> None:
 
 @pytest.mark.parametrize("inject", ["drop", "delay", "corrupt"])
 def test_outages_fault_as_stale_after_exactly_stale_cycles(rig: HardwareRig, inject: str) -> None:
-    """A 400-record drop, a 0.4 s delay or 400 corrupt packets fault as stale data at
-    the stale_cycles-th cycle without a new sample; the command goes to zero."""
+    """Dropped, delayed or corrupt records fault as stale data at the stale_cycles-th
+    cycle without a new sample; the command goes to zero."""
     loop = _healthy_then(rig)
     fake_ft, _ = _fakes(rig)
-    {"drop": lambda: fake_ft.drop(400), "delay": lambda: fake_ft.delay(0.4),
-     "corrupt": lambda: fake_ft.corrupt(400)}[inject]()  # fmt: skip
-    n = loop.run(1000, until_fault=True)
+    {"drop": lambda: fake_ft.drop(OUTAGE), "delay": lambda: fake_ft.delay(OUTAGE_S),
+     "corrupt": lambda: fake_ft.corrupt(OUTAGE)}[inject]()  # fmt: skip
+    n = loop.run_paced(1000, until_fault=True)
     assert loop.sup.state is SafetyState.FAULT and n < 1000
     assert loop.sup.reason == f"no new F/T sample for {STALE} cycles"
     ages = [c.age for c in loop.cycles]
     assert ages[-1] == STALE and ages[-STALE - 1] == 0  # fresh, then STALE stale cycles
     if inject == "corrupt":
         assert rig.sensor.stats().bad_packets > 0
-    _assert_arm_zeroed(rig, loop)
+    _assert_arm_zeroed(rig, loop, stream_out=True)
 
 
 def test_sustained_loss_faults_on_the_lost_fraction(rig: HardwareRig) -> None:
@@ -116,7 +129,7 @@ def test_stalled_loop_brakes_the_arm_and_faults() -> None:
         loop = MiniLoop(rig, _cfg())
         loop.run(3)
         loop.silent = True
-        assert rig.arm.wait_for(lambda s: s.status != 0, 1.0) is not None
+        assert rig.arm.wait_for(lambda s: s.status != 0, BOUND_S) is not None
         loop.silent = False
         loop.run(1000, until_fault=True)
         assert loop.sup.reason == f"arm status 0x{BRAKED | WATCHDOG:08X}"

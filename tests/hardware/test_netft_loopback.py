@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import socket
-import time
 
 import numpy as np
 import pytest
@@ -14,15 +13,18 @@ from app.errors import HardwareError
 from app.hardware.fake_netft import FakeNetFT
 from app.hardware.netft import NetFTDriver, fetch_calibration
 from app.hardware.rdt import CMD_SET_BIAS, CMD_START_REALTIME, CMD_STOP
+from tests._wait import BOUND_S, wait_until
 
 from .conftest import WRENCH_S
+
+pytestmark = pytest.mark.realtime
 
 
 def _wait_n(drv: NetFTDriver, n: int) -> None:
     """Wait until n more records were accepted (HardwareError if the stream stalls)."""
     seq = None
     for _ in range(n):
-        s = drv.wait_for_sample(seq, 1.0)
+        s = drv.wait_for_sample(seq, BOUND_S)
         if s is None:
             raise HardwareError("stream stalled")
         seq = s.seq
@@ -49,7 +51,7 @@ def test_config_counts_skip_http(fake_ft: FakeNetFT) -> None:
     drv = NetFTDriver(fake_ft.host, fake_ft.rdt_port, 1, cpf * 2, cpt, timeout_s=1.0)
     drv.start()
     try:
-        s = drv.wait_for_sample(None, 1.0)
+        s = drv.wait_for_sample(None, BOUND_S)
         assert s is not None and np.allclose(s.wrench_S[:3], WRENCH_S[:3] / 2, atol=1e-5)
     finally:
         drv.close()
@@ -95,7 +97,7 @@ def test_reordered_records_are_late_not_lost(fake_ft: FakeNetFT, netft: NetFTDri
     fake_ft.reorder(5)
     seqs = []
     for _ in range(40):
-        s = netft.wait_for_sample(seqs[-1] if seqs else None, 1.0)
+        s = netft.wait_for_sample(seqs[-1] if seqs else None, BOUND_S)
         assert s is not None
         seqs.append(s.seq)
     st_ = netft.stats()
@@ -140,10 +142,8 @@ def test_status_faults_between_reads_are_drained(fake_ft: FakeNetFT, netft: NetF
     records replaced it as the latest sample; a second drain has nothing."""
     assert netft.drain_status_faults() is None
     fake_ft.saturate("Fz", 1, status=0x80020000)
-    deadline = time.monotonic() + 5.0
-    while netft.stats().status_faults == 0 and time.monotonic() < deadline:
-        time.sleep(0.002)
-    s = netft.wait_for_sample(netft.read().seq, 1.0)  # type: ignore[union-attr]
+    wait_until(lambda: netft.stats().status_faults, what="the status fault to arrive")
+    s = netft.wait_for_sample(netft.read().seq, BOUND_S)  # type: ignore[union-attr]
     assert s is not None and s.status == 0
     f = netft.drain_status_faults()
     assert f is not None and f.records == 1 and f.first_status == 0x80020000

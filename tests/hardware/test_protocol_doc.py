@@ -27,6 +27,8 @@ from app.hardware.arm_bridge import (
 )
 from app.hardware.fake_arm import FakeArm
 
+pytestmark = pytest.mark.realtime
+
 DOC = Path(__file__).resolve().parents[2] / "docs" / "arm_bridge_protocol.md"
 NONCE = 0x0123456789ABCDEF
 QD = (0.1, 0.0, 0.0, 0.0, 0.0, 0.0, -0.25)

@@ -4,7 +4,6 @@ that are not logs are refused; a closed recorder refuses writes."""
 from __future__ import annotations
 
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from app.recording import ProcessRecorder, export_csv, read_log
 from app.recording.recover import recover
 from app.recording.sink import CHUNK_SIZE
 from app.types.telemetry import CycleRecord
+from tests._wait import wait_until
 from tests.recording import synth
 
 
@@ -65,10 +65,12 @@ def test_log_of_a_writer_that_never_finished_is_readable(
         assert rec.flush_wait(timeout=60)
         shutil.copy(live, copy)
         _assert_prefix(copy, many, whole=len(read_log(copy).cycles()) == len(many))
-        deadline = time.monotonic() + 60.0
-        while len(read_log(copy).cycles()) < len(many) and time.monotonic() < deadline:
-            time.sleep(0.05)
-            shutil.copy(live, copy)
+
+        def whole() -> bool:
+            shutil.copy(live, copy)  # what a kill -9 now would leave
+            return len(read_log(copy).cycles()) == len(many)
+
+        wait_until(whole, what="every cycle in the file of a writer left open", poll_s=0.05)
     _assert_prefix(copy, many, whole=True)
 
 

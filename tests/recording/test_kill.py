@@ -11,7 +11,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -20,9 +19,10 @@ import pytest
 from app.config import load, to_yaml
 from app.engine.messages import Command
 from app.recording import read_log
+from tests._wait import wait_until
 from tests.recording.kill_driver import Clock, engine
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 MAX_LOSS_S = 1.0
 """What issue 10 allows: data lost on a kill -9 [s of sample time]."""
@@ -36,10 +36,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def wait_for(cond: Callable[[], object], what: str) -> None:
-    end = time.monotonic() + DEADLINE_S
-    while not cond():
-        assert time.monotonic() < end, f"timed out waiting for {what}"
-        time.sleep(0.01)
+    wait_until(cond, DEADLINE_S, what)
 
 
 def gone(pid: int) -> bool:

@@ -8,7 +8,6 @@ import dataclasses
 import multiprocessing as mp
 import os
 import signal
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,10 @@ from app.recording import ring as rg
 from app.recording.sink import CHUNK_SIZE, LogSink, LogSpec
 from app.types.results import to_builtins
 from app.types.telemetry import CycleRecord
+from tests._wait import wait_until
 from tests.recording import synth
+
+pytestmark = pytest.mark.realtime
 
 N = 90
 CFG = to_yaml(Config())
@@ -252,10 +254,12 @@ def test_works_in_a_daemonic_process_and_outlives_its_parent(tmp_path: Path) -> 
     assert out.get(timeout=120) is True
     proc.join(timeout=120)
     assert len(read_log(a).cycles()) == 20
-    for _ in range(1200):  # the orphaned child notices within its idle wait
-        if b.stat().st_size and not read_log(b).truncated:
-            break
-        time.sleep(0.1)
+    wait_until(  # the orphaned child notices within its idle wait
+        lambda: b.stat().st_size and not read_log(b).truncated,
+        120.0,
+        "the orphaned child to finalize the file",
+        poll_s=0.1,
+    )
     log = read_log(b)
     assert not log.truncated
     np.testing.assert_array_equal(log.cycles().t_s, [r.t_s for r in synth.cycles(40)])
@@ -303,9 +307,7 @@ def test_max_lag_keeps_a_free_running_producer_within_reach_of_the_file(
     th = threading.Thread(target=produce)
     try:
         th.start()
-        deadline = time.monotonic() + 120
-        while rec.queued < 51 and time.monotonic() < deadline:  # t = 0 .. 0.05 s
-            time.sleep(0.01)
+        wait_until(lambda: rec.queued >= 51, what="51 queued cycles (t = 0 .. 0.05 s)")
         assert rec.queued == 51 and th.is_alive()
     finally:
         os.kill(rec._proc.pid, signal.SIGCONT)

@@ -5,8 +5,7 @@ operator's disconnect pauses a run."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -14,19 +13,11 @@ import pytest
 
 from app.config import load
 from app.ui.console import ConsoleServer, run_console
+from tests._wait import BOUND_S, wait_until
 from tests.ui.browser import ARGS, CHROMIUM, looks_rendered, pixels
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.realtime]
 TOKEN = "e2e-token-42"
-
-
-def wait_for(cond: Callable[[], object], timeout_s: float = 20.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def make_engine(cfg, log_dir: Path):  # noqa: ANN001, ANN201 (the real handle, or its double)
@@ -48,6 +39,25 @@ def console(tmp_path: Path) -> Iterator[tuple[ConsoleServer, object]]:
         engine.close()
 
 
+FROZEN_SNAPSHOTS = 10
+"""Snapshots the engine publishes while a halt is checked for motion (events, not time)."""
+
+
+def next_snapshots(con: ConsoleServer, n: int) -> list:  # type: ignore[type-arg]
+    """The next ``n`` snapshots the console receives (distinct objects; polling may skip
+    some, so at least ``n`` were published), event-bounded."""
+    seen = [con.snapshot()]
+
+    def more() -> bool:
+        s = con.snapshot()
+        if s is not seen[-1]:
+            seen.append(s)
+        return len(seen) > n
+
+    wait_until(more, poll_s=0.002, what=f"{n} new snapshots from the engine")
+    return seen[1:]
+
+
 def by_label(page, text: str):  # noqa: ANN001, ANN201
     """The row of the viser widget labelled ``text`` (label and input side by side)."""
     label = page.locator("label", has_text=text).first
@@ -64,7 +74,7 @@ def test_console_in_browsers(console: tuple[ConsoleServer, object], tmp_path: Pa
     a viewer's page cannot change K."""
     sync_api = pytest.importorskip("playwright.sync_api")
     con, engine = console
-    assert wait_for(lambda: con.snapshot() is not None, 60.0), "no snapshot from the engine"
+    wait_until(lambda: con.snapshot() is not None, what="a snapshot from the engine")
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         op = browser.new_context(viewport={"width": 1100, "height": 720}).new_page()
@@ -72,12 +82,12 @@ def test_console_in_browsers(console: tuple[ConsoleServer, object], tmp_path: Pa
         op.goto(con.url)
         op.get_by_text("Unlock control").wait_for(timeout=90_000)
         # meshes arrive and render; a loaded machine may take a while (bounded wait)
-        assert wait_for(
+        wait_until(
             lambda: looks_rendered(
                 pixels(op.screenshot(path=str(tmp_path / "operator.png")))[120:650, 20:420]
             ),
-            90.0,
-        ), "the 3D view is blank"
+            what="the 3D view to render (still blank)",
+        )
 
         by_label(op, "Operator token").locator("input").fill(TOKEN)
         op.get_by_text("Unlock control").click()
@@ -87,26 +97,28 @@ def test_console_in_browsers(console: tuple[ConsoleServer, object], tmp_path: Pa
         box = track.bounding_box()
         assert box is not None
         track.click(position={"x": 0.25 * box["width"], "y": box["height"] / 2})
-        assert wait_for(lambda: k_of(con)[:1] and k_of(con)[0] > 100.0), k_of(con)
+        wait_until(lambda: k_of(con)[:1] and k_of(con)[0] > 100.0, what="K > 100 N/m at the engine")
         k_set = k_of(con)
         assert k_set[0] == k_set[1] == k_set[2] and k_set[3:] == [0.0, 0.0, 0.0]
 
         t0 = con.snapshot().t_s  # type: ignore[union-attr]
         op.get_by_role("button", name="Start").click()
-        assert wait_for(lambda: con.snapshot().t_s > t0 + 0.5), (  # type: ignore[union-attr]
-            f"sim time stuck at {con.snapshot().t_s}; engine alive: "  # type: ignore[union-attr]
-            f"{getattr(engine, 'alive', '?')}; sent {[c.kind for c in con.sender.sent]}; "
-            f"{[p.message.content for p in con.panels.values()]}; "
-            f"loop {con.snapshot().loop_rate_hz:.0f} Hz"  # type: ignore[union-attr]
+        wait_until(
+            lambda: con.snapshot().t_s > t0 + 0.5,  # type: ignore[union-attr]
+            what=lambda: (
+                f"sim time past {t0 + 0.5:.2f} s (stuck at {con.snapshot().t_s}; engine "  # type: ignore[union-attr]
+                f"alive: {getattr(engine, 'alive', '?')}; sent "
+                f"{[c.kind for c in con.sender.sent]}; "
+                f"{[p.message.content for p in con.panels.values()]}; "
+                f"loop {con.snapshot().loop_rate_hz:.0f} Hz)"  # type: ignore[union-attr]
+            ),
         )
 
         op.get_by_role("button", name="EMERGENCY STOP").click()
-        assert wait_for(lambda: con.snapshot().safety_state == "FAULT")  # type: ignore[union-attr]
-        time.sleep(0.5)
-        q0 = np.array(con.snapshot().q_arm_rad)  # type: ignore[union-attr]
-        time.sleep(0.5)
-        q1 = np.array(con.snapshot().q_arm_rad)  # type: ignore[union-attr]
-        assert np.abs(q1 - q0).max() < 1e-4, "the arm still moves after the E-stop"
+        wait_until(lambda: con.snapshot().safety_state == "FAULT")  # type: ignore[union-attr]
+        later = next_snapshots(con, 2 * FROZEN_SNAPSHOTS)[FROZEN_SNAPSHOTS:]  # braked by then
+        q = np.array([s.q_arm_rad for s in later])
+        assert np.abs(q - q[0]).max() < 1e-4, "the arm still moves after the E-stop"
 
         viewer = browser.new_context(viewport={"width": 1100, "height": 720}).new_page()
         viewer.set_default_timeout(90_000)  # a loaded CI machine
@@ -116,7 +128,14 @@ def test_console_in_browsers(console: tuple[ConsoleServer, object], tmp_path: Pa
         vbox = vtrack.bounding_box()
         assert vbox is not None
         vtrack.click(position={"x": 0.9 * vbox["width"], "y": vbox["height"] / 2}, force=True)
-        time.sleep(1.0)
+        # sentinel: the viewer's next message arrives after the click's (one websocket, in
+        # order); then the operator pool runs a no-op after anything the click queued
+        by_label(viewer, "Operator token").locator("input").fill("sentinel")
+        wait_until(
+            lambda: any(p.token.value == "sentinel" for p in con.panels.values()),
+            what="the viewer's sentinel message",
+        )
+        con.operator_pool.submit(lambda: None).result(timeout=BOUND_S)
         assert k_of(con) == k_set
         browser.close()
 
@@ -162,13 +181,13 @@ def light_console(tmp_path: Path) -> Iterator[tuple[ConsoleServer, object]]:
 
 
 def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, object]) -> None:
-    """A viewer's pinned E-STOP during a landing halts everything (two snapshots 1 s apart
+    """A viewer's pinned E-STOP during a landing halts everything (the next snapshots
     show the same sim time); the banner turns FAULT; the operator acknowledges and resets;
     the Esc key stops too; the operator's disconnect pauses a run; the velocity chart of a
     page opened before Start spans its data."""
     sync_api = pytest.importorskip("playwright.sync_api")
     con, _engine = light_console
-    assert wait_for(lambda: con.snapshot() is not None, 60.0), "no snapshot from the engine"
+    wait_until(lambda: con.snapshot() is not None, what="a snapshot from the engine")
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         viewer = browser.new_context(viewport={"width": 1000, "height": 700}).new_page()
@@ -186,18 +205,17 @@ def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, objec
         op.locator('[data-safety-state="IDLE"]').wait_for(timeout=90_000)
 
         op.get_by_role("button", name="Start").click()
-        assert wait_for(lambda: snap_of(con).running, 30.0)
+        wait_until(lambda: snap_of(con).running)
         op.locator('[data-safety-state="RUNNING"]').wait_for(timeout=90_000)
-        assert wait_for(lambda: snap_of(con).contact, 180.0), "no landing"
+        wait_until(lambda: snap_of(con).contact, 180.0, what="the landing (contact)")
         viewer.get_by_role("button", name="EMERGENCY STOP").click()
-        assert wait_for(lambda: snap_of(con).safety_state == "FAULT", 20.0)
+        wait_until(lambda: snap_of(con).safety_state == "FAULT")
         assert "(viewer)" in snap_of(con).safety_reason
         s0 = snap_of(con)
-        time.sleep(1.0)
-        s1 = snap_of(con)
-        assert s1 is not s0 and s1.t_s == s0.t_s, "sim time moved after the E-STOP"
-        assert s1.reference_p_B_W is not None
-        np.testing.assert_array_equal(s1.reference_p_B_W, s0.reference_p_B_W)
+        for s1 in next_snapshots(con, FROZEN_SNAPSHOTS):
+            assert s1.t_s == s0.t_s, "sim time moved after the E-STOP"
+            assert s1.reference_p_B_W is not None
+            np.testing.assert_array_equal(s1.reference_p_B_W, s0.reference_p_B_W)
         op.locator('[data-safety-state="FAULT"]').wait_for(timeout=90_000)
         viewer.locator('[data-safety-state="FAULT"]').wait_for(timeout=90_000)
 
@@ -213,26 +231,26 @@ def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, objec
         op.get_by_text("Acknowledge fault", exact=False).first.wait_for(timeout=90_000)
         assert snap_of(con).safety_state == "FAULT"
         op.get_by_role("button", name="Acknowledge fault").click()
-        assert wait_for(lambda: snap_of(con).safety_acknowledged, 20.0)
+        wait_until(lambda: snap_of(con).safety_acknowledged)
         op.get_by_role("button", name="Reset").click()
-        assert wait_for(lambda: snap_of(con).safety_state == "IDLE", 30.0)
+        wait_until(lambda: snap_of(con).safety_state == "IDLE")
         op.locator('[data-safety-state="IDLE"]').wait_for(timeout=90_000)
 
         op.get_by_role("button", name="Start").click()
-        assert wait_for(lambda: snap_of(con).running, 30.0)
+        wait_until(lambda: snap_of(con).running)
         viewer.locator("body").click(position={"x": 600, "y": 400})  # focus the 3D view
         viewer.keyboard.press("Escape")
-        assert wait_for(lambda: snap_of(con).safety_state == "FAULT", 20.0), "Esc did not stop"
+        wait_until(lambda: snap_of(con).safety_state == "FAULT", what="FAULT after Esc")
         assert "(viewer)" in snap_of(con).safety_reason
         op.get_by_role("button", name="Acknowledge fault").click()
-        assert wait_for(lambda: snap_of(con).safety_acknowledged, 20.0)
+        wait_until(lambda: snap_of(con).safety_acknowledged)
         op.get_by_role("button", name="Reset").click()
-        assert wait_for(lambda: snap_of(con).safety_state == "IDLE", 30.0)
+        wait_until(lambda: snap_of(con).safety_state == "IDLE")
 
         op.get_by_role("button", name="Start").click()
-        assert wait_for(lambda: snap_of(con).running, 30.0)
+        wait_until(lambda: snap_of(con).running)
         op_ctx.close()  # the operator's browser goes away
-        assert wait_for(lambda: snap_of(con).safety_state == "PAUSED", 30.0)
+        wait_until(lambda: snap_of(con).safety_state == "PAUSED")
         assert "operator disconnected" in snap_of(con).safety_reason
         viewer.locator('[data-safety-state="PAUSED"]').wait_for(timeout=90_000)
         browser.close()

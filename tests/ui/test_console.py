@@ -3,8 +3,8 @@ test double, see tests/test_rig_contract.py) with hand-crafted websocket clients
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+import itertools
+from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -15,10 +15,14 @@ from app.engine.messages import Command, Snapshot
 from app.engine.process import EngineHandle
 from app.ui import wire
 from app.ui.console import ConsoleServer, run_console
+from tests._wait import BOUND_S, wait_until
 from tests.ui.raw_client import RawClient
 from tests.ui.tiny_model import tiny_testbed_xml
 
+pytestmark = pytest.mark.realtime
+
 TOKEN = "test-token-123"
+_SENTINELS = itertools.count()
 
 
 class RecordingHandle(EngineHandle):
@@ -34,19 +38,10 @@ class RecordingHandle(EngineHandle):
 
     def snap(self) -> Snapshot:
         """The newest snapshot (waits for the first one)."""
-        assert wait_for(lambda: self.latest_snapshot() is not None, 60.0)
+        wait_until(lambda: self.latest_snapshot() is not None)
         snap = self.latest_snapshot()
         assert snap is not None
         return snap
-
-
-def wait_for(cond: Callable[[], object], timeout_s: float = 20.0) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 @pytest.fixture
@@ -75,7 +70,7 @@ def console(tmp_path: Path) -> Iterator[tuple[ConsoleServer, RecordingHandle]]:
 def connect(con: ConsoleServer) -> tuple[RawClient, int]:
     before = set(con.panels)
     client = RawClient(con.port)
-    assert wait_for(lambda: set(con.panels) - before)
+    wait_until(lambda: set(con.panels) - before)
     return client, (set(con.panels) - before).pop()
 
 
@@ -86,11 +81,25 @@ def uuid(con: ConsoleServer, cid: int, widget: str) -> str:
 def claim(con: ConsoleServer, client: RawClient, cid: int, token: str) -> None:
     panel = con.panels[cid]
     client.set_value(panel.token._impl.uuid, token)
-    assert wait_for(lambda: panel.token.value == token)
+    wait_until(lambda: panel.token.value == token)
     client.set_value(panel.claim._impl.uuid, True)
-    assert wait_for(
-        lambda: any(w in panel.message.content for w in ("unlocked", "Wrong", "Too many"))
-    )
+    wait_until(lambda: any(w in panel.message.content for w in ("unlocked", "Wrong", "Too many")))
+
+
+def handled(con: ConsoleServer, client: RawClient, cid: int) -> None:
+    """Barrier (a sentinel, no sleep): every message ``client`` sent before has been
+    handled and every operator action it could have queued has run.
+
+    viser handles one connection's messages in order on its event loop (the console's
+    callbacks do not await), so the sentinel typed into the client's own token field
+    shows as that field's value only after the messages before it; the operator pool
+    (one thread, first in first out) then runs a no-op after anything queued before.
+    """
+    panel = con.panels[cid]
+    mark = f"sentinel-{next(_SENTINELS)}"
+    client.set_value(panel.token._impl.uuid, mark)
+    wait_until(lambda: panel.token.value == mark, what=f"client {cid}'s sentinel message")
+    con.operator_pool.submit(lambda: None).result(timeout=BOUND_S)
 
 
 def kinds(eng: RecordingHandle) -> list[str]:
@@ -109,7 +118,7 @@ def events(eng: RecordingHandle) -> list[str]:
 def operator(con: ConsoleServer) -> tuple[RawClient, int]:
     op, oid = connect(con)
     claim(con, op, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     return op, oid
 
 
@@ -120,9 +129,9 @@ def test_viewer_messages_change_nothing(console: tuple[ConsoleServer, RecordingH
     viewer, vid = connect(con)
     viewer.set_value(uuid(con, vid, "K_lin"), 500.0)
     viewer.set_value(uuid(con, vid, "start"), True)
-    time.sleep(0.5)
+    handled(con, viewer, vid)
     assert kinds(eng) == []
-    assert wait_for(lambda: con.panels[vid].widgets["K_lin"].value == 0.0)
+    wait_until(lambda: con.panels[vid].widgets["K_lin"].value == 0.0)
     viewer.close()
 
 
@@ -135,20 +144,20 @@ def test_viewer_estop_halts_and_the_operator_acknowledges(
     op, oid = operator(con)
     viewer, vid = connect(con)
     op.set_value(uuid(con, oid, "start"), True)
-    assert wait_for(lambda: eng.snap().running and eng.snap().t_s > -0.5)
+    wait_until(lambda: eng.snap().running and eng.snap().t_s > -0.5)
     viewer.set_value(estop_uuid(con), True)
-    assert wait_for(lambda: eng.snap().safety_state == "FAULT")
+    wait_until(lambda: eng.snap().safety_state == "FAULT")
     assert f"by client {vid} (viewer)" in eng.snap().safety_reason
     t = eng.snap().t_s
-    assert wait_for(lambda: con.safety.ack.visible)
+    wait_until(lambda: con.safety.ack.visible)
     viewer.set_value(con.safety.ack._impl.uuid, True)  # not the operator: refused
     op.set_value(uuid(con, oid, "reset"), True)  # not acknowledged yet: refused
-    assert wait_for(lambda: "Acknowledge" in con.panels[oid].message.content)
+    wait_until(lambda: "Acknowledge" in con.panels[oid].message.content)
     assert eng.snap().safety_state == "FAULT" and eng.snap().t_s == t
     op.set_value(con.safety.ack._impl.uuid, True)
-    assert wait_for(lambda: eng.snap().safety_acknowledged)
+    wait_until(lambda: eng.snap().safety_acknowledged)
     op.set_value(uuid(con, oid, "reset"), True)
-    assert wait_for(lambda: eng.snap().safety_state == "IDLE")
+    wait_until(lambda: eng.snap().safety_state == "IDLE")
     assert any(f"emergency stop by client {vid} (viewer)" in m for m in events(eng))
     assert any(m.startswith(f"ack_fault by client {oid} (operator)") for m in events(eng))
     op.close()
@@ -163,9 +172,9 @@ def test_operator_disconnect_pauses_after_the_grace(
     con, eng = console
     op, oid = operator(con)
     op.set_value(uuid(con, oid, "start"), True)
-    assert wait_for(lambda: eng.snap().running)
+    wait_until(lambda: eng.snap().running)
     op.close()
-    assert wait_for(lambda: eng.snap().safety_state == "PAUSED")
+    wait_until(lambda: eng.snap().safety_state == "PAUSED")
     assert "operator disconnected" in eng.snap().safety_reason
     assert any(f"operator client {oid} disconnected" in m for m in events(eng))
 
@@ -176,10 +185,10 @@ def test_takeover_is_announced_to_both(console: tuple[ConsoleServer, RecordingHa
     op1, id1 = operator(con)
     op2, id2 = connect(con)
     claim(con, op2, id2, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(id2))
+    wait_until(lambda: con.roles.is_operator(id2))
     assert f"took over from client {id1}" in con.panels[id2].message.content
-    assert wait_for(lambda: f"Client {id2} took control" in con.panels[id1].message.content)
-    assert wait_for(lambda: any(f"took control from client {id1}" in m for m in events(eng)))
+    wait_until(lambda: f"Client {id2} took control" in con.panels[id1].message.content)
+    wait_until(lambda: any(f"took control from client {id1}" in m for m in events(eng)))
     op1.close()
     op2.close()
 
@@ -195,13 +204,13 @@ def test_unlock_tries_are_throttled_per_client(
     assert "Wrong token" in con.panels[gid].message.content
     panel = con.panels[gid]
     guesser.set_value(panel.token._impl.uuid, TOKEN)
-    assert wait_for(lambda: panel.token.value == TOKEN)
+    wait_until(lambda: panel.token.value == TOKEN)
     guesser.set_value(panel.claim._impl.uuid, True)
-    assert wait_for(lambda: "Too many wrong tokens" in panel.message.content)
+    wait_until(lambda: "Too many wrong tokens" in panel.message.content)
     assert con.roles.operator_id is None
     other, oid = connect(con)
     claim(con, other, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     guesser.close()
     other.close()
 
@@ -216,7 +225,7 @@ def test_foreign_origin_is_refused(console: tuple[ConsoleServer, RecordingHandle
     assert "http://evil.example" in con.refused_origins
     assert set(con.panels) == before
     good = RawClient(con.port, origin=f"http://127.0.0.1:{con.port}")
-    assert wait_for(lambda: set(con.panels) - before)
+    wait_until(lambda: set(con.panels) - before)
     good.close()
 
 
@@ -229,17 +238,15 @@ def test_a_flooding_viewer_is_dropped_and_estop_still_wins(
     con, eng = console
     op, oid = operator(con)
     op.set_value(uuid(con, oid, "start"), True)
-    assert wait_for(lambda: eng.snap().running)
+    wait_until(lambda: eng.snap().running)
     viewer, vid = connect(con)
     k = uuid(con, vid, "K_lin")
     wire_dropped = wire.dropped_total
     for n in range(3000):
         viewer.set_value(k, float(100 + n % 2))
     op.set_value(estop_uuid(con), True)
-    assert wait_for(lambda: eng.snap().safety_state == "FAULT", 60.0)
-    assert wait_for(
-        lambda: (wire.dropped_total - wire_dropped) + con.gate.dropped.get(vid, 0) > 1000
-    )
+    wait_until(lambda: eng.snap().safety_state == "FAULT")
+    wait_until(lambda: (wire.dropped_total - wire_dropped) + con.gate.dropped.get(vid, 0) > 1000)
     assert kinds(eng) == ["start", "estop"]
     op.close()
     viewer.close()
@@ -249,8 +256,8 @@ def test_wrong_token_does_not_unlock(console: tuple[ConsoleServer, RecordingHand
     """A wrong token leaves the client a viewer, with no operator at all."""
     con, _ = console
     client, cid = connect(con)
-    claim(con, client, cid, "not-the-token")
-    time.sleep(0.3)
+    claim(con, client, cid, "not-the-token")  # waits for the refusal
+    handled(con, client, cid)
     assert con.roles.operator_id is None
     client.close()
 
@@ -262,14 +269,14 @@ def test_operator_sets_k_and_viewer_cannot(console: tuple[ConsoleServer, Recordi
     op, oid = connect(con)
     viewer, vid = connect(con)
     claim(con, op, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     op.set_value(uuid(con, oid, "K_lin"), 300.0)
-    assert wait_for(lambda: "set_params" in kinds(eng))
-    assert wait_for(lambda: eng.snap().params.K[:3] == (300.0, 300.0, 300.0))
+    wait_until(lambda: "set_params" in kinds(eng))
+    wait_until(lambda: eng.snap().params.K[:3] == (300.0, 300.0, 300.0))
     n = len(eng.sent)
     viewer.set_value(uuid(con, oid, "K_lin"), 900.0)  # someone else's widget id
     viewer.set_value(uuid(con, vid, "K_lin"), 900.0)
-    time.sleep(0.5)
+    handled(con, viewer, vid)
     assert len(eng.sent) == n and eng.snap().params.K[0] == 300.0
     op.close()
     viewer.close()
@@ -280,11 +287,11 @@ def test_operator_commands_and_estop(console: tuple[ConsoleServer, RecordingHand
     con, eng = console
     op, oid = connect(con)
     claim(con, op, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     op.set_value(uuid(con, oid, "start"), True)
-    assert wait_for(lambda: eng.snap().running)
+    wait_until(lambda: eng.snap().running)
     op.set_value(estop_uuid(con), True)
-    assert wait_for(lambda: eng.snap().safety_state == "FAULT")
+    wait_until(lambda: eng.snap().safety_state == "FAULT")
     assert "emergency stop" in eng.snap().safety_reason
     assert kinds(eng) == ["start", "estop"]
     op.close()
@@ -296,13 +303,13 @@ def test_refusals_reach_the_operator(console: tuple[ConsoleServer, RecordingHand
     con, eng = console
     op, oid = connect(con)
     claim(con, op, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     panel = con.panels[oid]
     op.set_value(uuid(con, oid, "K_lin_axes"), [-1.0, 0.0, 0.0])
-    assert wait_for(lambda: "must be >= 0" in panel.message.content)
+    wait_until(lambda: "must be >= 0" in panel.message.content)
     assert "set_params" not in kinds(eng)
     op.set_value(uuid(con, oid, "K_lin_axes"), [1e8, 0.0, 0.0])
-    assert wait_for(lambda: "unstable" in panel.message.content)
+    wait_until(lambda: "unstable" in panel.message.content)
     assert eng.snap().params.K[0] == 0.0
     op.close()
 
@@ -312,9 +319,9 @@ def test_disconnect_releases_control(console: tuple[ConsoleServer, RecordingHand
     con, _ = console
     op, oid = connect(con)
     claim(con, op, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     op.close()
-    assert wait_for(lambda: con.roles.operator_id is None)
+    wait_until(lambda: con.roles.operator_id is None)
 
 
 def test_recording_and_download_list(console: tuple[ConsoleServer, RecordingHandle]) -> None:
@@ -323,14 +330,15 @@ def test_recording_and_download_list(console: tuple[ConsoleServer, RecordingHand
     op, oid = connect(con)
     viewer, vid = connect(con)
     claim(con, op, oid, TOKEN)
-    assert wait_for(lambda: con.roles.is_operator(oid))
+    wait_until(lambda: con.roles.is_operator(oid))
     op.set_value(uuid(con, oid, "record"), True)
-    assert wait_for(lambda: eng.snap().recording)
-    assert wait_for(lambda: len(con.panels[vid].logs.options) == 1)
+    wait_until(lambda: eng.snap().recording)
+    wait_until(lambda: len(con.panels[vid].logs.options) == 1)
     (name,) = con.panels[vid].logs.options
     assert name.startswith("astro_landing-") and name.endswith(".mcap (recording)")
     path = con.log_path(name)
     # the recorder child writes the MCAP header shortly after the file appears
-    assert path is not None and wait_for(lambda: path.read_bytes().startswith(b"\x89MCAP"))
+    assert path is not None
+    wait_until(lambda: path.read_bytes().startswith(b"\x89MCAP"), what="the MCAP magic")
     op.close()
     viewer.close()

@@ -22,10 +22,13 @@ from app.recording import ProcessRecorder, read_log
 from app.recording.sink import LogSink, LogSpec
 from app.ui import downloads as dl
 from app.ui.console import ConsoleServer, run_console
+from tests._wait import wait_until
 from tests.recording import synth
 from tests.ui.raw_client import RawClient
-from tests.ui.test_console import TOKEN, wait_for
+from tests.ui.test_console import TOKEN
 from tests.ui.tiny_model import tiny_testbed_xml
+
+pytestmark = pytest.mark.realtime
 
 
 class ReceivingClient(RawClient):
@@ -114,9 +117,9 @@ def _click(con: ConsoleServer, client: RawClient, cid: int, log_path: Path) -> N
     """Offer ``log_path`` in the client's list, select it and press Download."""
     panel = con.panels[cid]
     con.engine.logs.append(log_path)  # type: ignore[attr-defined]
-    assert wait_for(lambda: log_path.name in panel.logs.options)
+    wait_until(lambda: log_path.name in panel.logs.options)
     client.set_value(panel.logs._impl.uuid, log_path.name)
-    assert wait_for(lambda: panel.logs.value == log_path.name)
+    wait_until(lambda: panel.logs.value == log_path.name)
     client.set_value(panel.download._impl.uuid, True)
 
 
@@ -131,7 +134,7 @@ def test_a_finished_log_arrives_whole_in_parts(
     client = ReceivingClient(con.port)
     cid = connect_as(con, client)
     _click(con, client, cid, log_path)
-    assert wait_for(lambda: client.file() is not None, 60.0)
+    wait_until(lambda: client.file() is not None)
     name, data = client.file()  # type: ignore[misc]
     assert name == "done.mcap" and data == log_path.read_bytes()
     assert client.starts[0]["part_count"] > 3
@@ -151,7 +154,7 @@ class StalledClient(RawClient):
 
 def connect_as(con: ConsoleServer, client: RawClient) -> int:
     before = set(con.panels)
-    assert wait_for(lambda: set(con.panels) - before)
+    wait_until(lambda: set(con.panels) - before)
     return (set(con.panels) - before).pop()
 
 
@@ -174,7 +177,7 @@ def test_a_client_that_stops_reading_never_gets_the_file_queued(
     handle = con.server.get_clients()[cid]
     assert con.downloads.start(handle, log_path, outcome.append) is None
     assert "already running" in (con.downloads.start(handle, log_path) or "")
-    assert wait_for(lambda: outcome, 120.0)
+    wait_until(lambda: outcome, 120.0)
     assert "stopped after" in outcome[0]
     print(f"\nstalled client: {con.downloads.sent_parts} of {n_parts} parts queued")
     assert con.downloads.sent_parts < n_parts // 2
@@ -196,12 +199,12 @@ def test_the_log_being_written_is_sent_as_a_valid_snapshot(
         for r in recs:
             rec.write_cycle(r)
         assert rec.flush_wait(timeout=120)
-        assert wait_for(lambda: len(read_log(live).cycles()) == len(recs), 60.0)
+        wait_until(lambda: len(read_log(live).cycles()) == len(recs))
         assert not dl.is_finished(live)
         client = ReceivingClient(con.port)
         cid = connect_as(con, client)
         _click(con, client, cid, live)
-        assert wait_for(lambda: client.file() is not None, 60.0)
+        wait_until(lambda: client.file() is not None)
     finally:
         rec.close()
     name, data = client.file()  # type: ignore[misc]

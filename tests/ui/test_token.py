@@ -129,7 +129,7 @@ def test_docker_cmd_refuses_without_token(token):
         env["MGEMU_TOKEN"] = token
     cmd = _docker_cmd()
     assert cmd[:2] == ["sh", "-c"] and "mgemu serve --host 0.0.0.0" in cmd[2]
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=30)
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
     assert "-e MGEMU_TOKEN=" in res.stderr
 
