@@ -5,6 +5,13 @@ from __future__ import annotations
 import os
 
 
+def usable_cpus() -> int:
+    """Cores this process may run on (its affinity mask; the CPU count without one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
 def engine_cpu() -> int | None:
     """The core the engine process runs on (the last one), or None on a 1-core machine."""
     n = os.cpu_count() or 1

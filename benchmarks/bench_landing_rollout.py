@@ -1,10 +1,12 @@
 """Batched landings: mujoco.rollout in the landing world vs stepping ReferenceWorld in Python.
 
 Lands ``--cases`` level and pitched ASTRO landings (0.05-0.25 m/s, pitch 0-15 deg) on
-Itokawa three ways: the baseline steps :class:`app.sim.reference.ReferenceWorld` one
-``mj_step`` at a time for the same number of steps each case took in the batch, then
-:func:`app.sim.rollout.roll_landings` with one and with two MuJoCo threads. Prints wall
-and CPU time per physics step and the ratios to the baseline from this same run.
+Itokawa four ways: :func:`app.sim.rollout.roll_landings` with one and with two MuJoCo
+threads, then two baselines for the same number of steps each case took in the batch:
+stepping :class:`app.sim.reference.ReferenceWorld` one ``mj_step`` at a time, and a bare
+``mujoco.rollout`` of the same model (one call per case, no read-out, no decisions: the
+floor roll_landings' segmenting and tracking add to). Prints wall and CPU time per
+physics step and the ratios to both baselines from this same run.
 
     python benchmarks/bench_landing_rollout.py --cases 24
 """
@@ -14,7 +16,9 @@ from __future__ import annotations
 import argparse
 import time
 
+import mujoco
 import numpy as np
+from mujoco import rollout
 
 from app.config import load
 from app.maths.rotations import matrix_to_quat
@@ -57,10 +61,34 @@ def main() -> None:
         ref.reset(p, matrix_to_quat(rot), case.twist_W())
         ref.step(int(n) * h)
     base = (time.perf_counter() - w0, time.process_time() - c0, int(steps.sum()))
+    bare = _bare_rollout(world, cases, steps)
     print(f"{args.cases} landings, {base[2]} physics steps each way")
-    print(f"{'':28s}{'wall us/step':>14s}{'cpu us/step':>14s}{'wall ratio':>12s}")
-    for name, (wall, cpu, n) in {"ReferenceWorld.step (baseline)": base, **results}.items():
-        print(f"{name:28s}{1e6 * wall / n:14.1f}{1e6 * cpu / n:14.1f}{base[0] / wall:12.2f}")
+    head = f"{'':32s}{'wall us/step':>14s}{'cpu us/step':>14s}"
+    print(f"{head}{'vs step':>10s}{'vs bare':>10s}   (wall ratios: > 1 is faster)")
+    rows = {"ReferenceWorld.step (baseline)": base, "bare mujoco.rollout (floor)": bare}
+    for name, (wall, cpu, n) in (rows | results).items():
+        print(
+            f"{name:32s}{1e6 * wall / n:14.1f}{1e6 * cpu / n:14.1f}"
+            f"{base[0] / wall:10.2f}{bare[0] / wall:10.2f}"
+        )
+
+
+def _bare_rollout(
+    world: LandingWorld, cases: list[LandingCase], steps: np.ndarray
+) -> tuple[float, float, int]:
+    """(wall [s], CPU [s], steps): each case's start state rolled out for its steps by
+    one mujoco.rollout call, one thread, preallocated outputs."""
+    models = [world.variant(c.tilt_deg, c.friction, c.gravity_m_s2) for c in cases]
+    states = [world.initial_state(c) for c in cases]
+    data = mujoco.MjData(world.model)
+    nstate = states[0].size
+    w0, c0 = time.perf_counter(), time.process_time()
+    with rollout.Rollout(nthread=0) as pool:
+        for m, s0, n in zip(models, states, steps, strict=True):
+            st = np.empty((1, int(n), nstate))
+            se = np.empty((1, int(n), world.model.nsensordata))
+            pool.rollout([m], [data], s0[None], nstep=int(n), state=st, sensordata=se)
+    return time.perf_counter() - w0, time.process_time() - c0, int(steps.sum())
 
 
 if __name__ == "__main__":

@@ -20,12 +20,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from app.config import Config
+from app.cpu import usable_cpus
 from app.errors import EmulatorError
 from app.experiments import distributed as dist
 from app.experiments.landing_candidates import LANDING_KEYS, candidate_id, candidate_of
@@ -73,6 +75,9 @@ class FindLandingResult:
     """CPU time of the coarse candidates, summed over the workers [s]."""
     physics_steps: int = 0
     """Reference-world physics steps of the coarse stage."""
+    coarse_load_avg: float = math.nan
+    """The machine's 1-minute load average when the coarse stage ended (how many
+    runnable processes shared its cores) [-]."""
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=1, default=str)
@@ -116,7 +121,9 @@ def find_landing(
         keep = dict(zip(ids, cands, strict=True))
         ids, cands = list(keep), list(keep.values())
     out_dir.mkdir(parents=True, exist_ok=True)
-    tasks = coarse_tasks(cfg, cands, ids, settings.batch, settings.rest_limit_s)
+    inline = engine == "local" and processes == 1  # one process: MuJoCo threads instead
+    threads = usable_cpus() if inline else 1
+    tasks = coarse_tasks(cfg, cands, ids, settings.batch, settings.rest_limit_s, threads)
     coarse = dist.run_tasks(
         tasks,
         engine,
@@ -128,6 +135,7 @@ def find_landing(
         desc="coarse (reference world)",
     )
     rows = coarse.rows
+    load_avg = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     picks = select_confirmations(rows, space, settings.confirm)
     jobs = []
     for i, role in picks:
@@ -169,6 +177,7 @@ def find_landing(
         confirm_wall_s=time.perf_counter() - t0,
         coarse_cpu_s=sum(float(r.get("cpu_s") or 0.0) for r in rows),
         physics_steps=sum(int(r.get("physics_steps") or 0) for r in rows),
+        coarse_load_avg=load_avg,
     )
     write_outputs(result, rows, space, out_dir)
     return result
@@ -183,12 +192,15 @@ def _first(space: SearchSpace, key: str) -> Any:
 
 def summary_text(result: FindLandingResult, out_dir: Path) -> str:
     """What the command prints: the figures, the best strategy, the boundary, the runs."""
-    rate = result.coarse_ran / result.coarse_wall_s if result.coarse_wall_s > 0 else math.nan
+    wall = result.coarse_wall_s
+    rate = result.coarse_ran / wall if wall > 0 else math.nan
+    cores = result.coarse_cpu_s / wall if wall > 0 and not result.coarse_skipped else math.nan
     lines = [
         f"coarse stage: {result.n_candidates} candidates ({result.coarse_ran} run, "
         f"{result.coarse_skipped} already done, {result.coarse_failed} failed) in "
-        f"{result.coarse_wall_s:.1f} s wall ({rate:.1f}/s, {result.engine} engine); "
-        f"{result.coarse_cpu_s:.1f} s CPU for {result.physics_steps} physics steps "
+        f"{wall:.1f} s wall ({rate:.1f} candidates/s, {result.engine} engine); "
+        f"{result.coarse_cpu_s:.1f} s CPU ({cores:.2f} CPU cores used, load average "
+        f"{result.coarse_load_avg:.1f}) for {result.physics_steps} physics steps "
         f"({1e6 * result.coarse_cpu_s / max(result.physics_steps, 1):.0f} us per step)",
     ]
     b = result.best

@@ -47,6 +47,9 @@ class CoarseBatch:
     cases: tuple[LandingCase, ...]
     gravity: tuple[str, ...]
     rest_limit_s: float
+    threads: int = 1
+    """MuJoCo threads of the rollout: the usable cores when the batch runs in the only
+    process, 1 in each of several worker processes."""
 
 
 _WORLDS: dict[str, LandingWorld] = {}
@@ -66,7 +69,7 @@ def coarse_batch(batch: CoarseBatch) -> list[dist.Row]:
     """Worker: land a batch in the reference world and judge each landing -> rows."""
     cpu0 = time.process_time()
     world = _world(batch.cfg)
-    out = roll_landings(world, list(batch.cases), threads=1, window_s=WINDOW_S)
+    out = roll_landings(world, list(batch.cases), threads=batch.threads, window_s=WINDOW_S)
     rows = landing_rows(world, batch, out)
     cpu = (time.process_time() - cpu0) / len(rows)
     steps = out.case_steps.tolist()
@@ -177,9 +180,15 @@ def _f(x: Any) -> float | None:
 
 
 def coarse_tasks(
-    cfg: Config, cands: list[dict[str, Any]], ids: list[str], batch: int, rest_limit_s: float
+    cfg: Config,
+    cands: list[dict[str, Any]],
+    ids: list[str],
+    batch: int,
+    rest_limit_s: float,
+    threads: int = 1,
 ) -> list[dist.Task]:
-    """Batches of up to ``batch`` candidates that share a reference world (posture, config keys)."""
+    """Batches of up to ``batch`` candidates that share a reference world (posture, config
+    keys), each rolled out on ``threads`` MuJoCo threads."""
     groups: dict[str, list[int]] = {}
     worlds: dict[str, Config] = {}
     for i, c in enumerate(cands):
@@ -197,6 +206,7 @@ def coarse_tasks(
                 tuple(landing_case(wcfg, cands[i]) for i in part),
                 tuple(str(cands[i]["gravity"]) for i in part),
                 rest_limit_s,
+                threads,
             )
             ids_part = tuple(ids[i] for i in part)
             tasks.append(dist.Task(coarse_batch, job, ids_part, tuple(cands[i] for i in part)))

@@ -5,6 +5,12 @@ r"""Batched landings in the reference world, at C speed, with :func:`mujoco.roll
 with its own surface tilt, friction and gravity, starts with its lowest point
 :data:`~app.sim.landing_world.START_CLEARANCE_M` above the table, and is rolled out in
 chunks until it has left the surface, come to rest, or run out of time.
+
+Cost: the physics is ~95 % of it (``benchmarks/bench_landing_rollout.py`` prints the
+ratio to a bare ``mujoco.rollout`` of the same steps). It runs at the model's own time
+step: twice that step changed 5 of the 512 verdicts of ``mgemu find-landing astro_landing
+--vary approach_velocity=0.02:0.3 --vary pitch_deg=-20:20`` (F/T range twice, all feet
+once; escape margins moved by up to 0.056), so the coarse stage keeps it.
 """
 
 from __future__ import annotations
@@ -170,10 +176,22 @@ def roll_landings(
     tracks = [_Track(n, float(w)) for n, w in zip(normals, windows, strict=True)]
     datas = [mujoco.MjData(world.model) for _ in range(max(1, threads))]
     active = list(range(len(cases)))
+    # Outputs allocated once and reused (views of the first k rows); the inputs are built
+    # here with the world's state size, so mujoco's per-call checks are skipped.
+    st_buf = np.empty((len(cases), chunk_steps, state.shape[1]))
+    se_buf = np.empty((len(cases), chunk_steps, world.model.nsensordata))
     with rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
         while active:
-            st, se = pool.rollout(
-                [models[i] for i in active], datas, state[active], nstep=chunk_steps
+            k = len(active)
+            st, se = st_buf[:k], se_buf[:k]
+            pool.rollout(
+                [models[i] for i in active],
+                datas,
+                np.ascontiguousarray(state[active]),
+                nstep=chunk_steps,
+                state=st,
+                sensordata=se,
+                skip_checks=True,
             )
             state[active] = st[:, -1]
             vals = world.read(st, se)

@@ -21,6 +21,7 @@ from app.experiments.distributed import read_rows
 from app.experiments.landing_report import render
 from app.experiments.search_space import make_space, parse_vary
 from app.experiments.tilted_start import AttitudeStartRig
+from app.sim.rollout import roll_landings
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +104,33 @@ def test_coarse_batch_judges_each_landing(cfg):
     assert slow["time_to_rest_s"] < 3600.0 and 0 < slow["escape_margin"] < 1
     assert not fast["attached"] and fast["reason"] in ("rests too late", "escapes")
     assert fast["peak_force_N"] > slow["peak_force_N"]
+
+
+VERDICTS = ("kind", "attached", "reason", "safe", "all_feet", "hull_contact", "feet_max")
+VERDICTS += ("ft_ok", "ft_axis", "emulable", "arm_limits")
+
+
+def test_batched_segmented_rollout_gives_the_plain_verdicts(cfg):
+    """Candidates landed together in 100-step segments (decided ones dropped between
+    segments) get the verdicts, and to 1e-3 the figures, of each landed alone in one
+    rollout over the whole horizon."""
+    specs = [(0.05, 0.0, "itokawa"), (0.12, 10.0, "bennu"), (0.2, -15.0, "itokawa")]
+    specs += [(0.08, 5.0, "bennu"), (0.3, 0.0, "itokawa")]
+    cands = [_cand(cfg, approach_velocity=v, pitch_deg=p, gravity=g) for v, p, g in specs]
+    wcfg = cand.world_config(cfg, cands[0])
+    cases = tuple(cand.landing_case(wcfg, c) for c in cands)
+    gravity = tuple(g for _, _, g in specs)
+    batched = coarse.coarse_batch(coarse.CoarseBatch(wcfg, cases, gravity, 3600.0))
+    world = coarse._world(wcfg)
+    horizon = int((coarse.WINDOW_S + 0.5) / world.model.opt.timestep)  # touch-down + window
+    for i, row in enumerate(batched):
+        one = coarse.CoarseBatch(wcfg, cases[i : i + 1], gravity[i : i + 1], 3600.0)
+        out = roll_landings(world, list(one.cases), window_s=coarse.WINDOW_S, chunk_steps=horizon)
+        assert out.case_steps[0] == horizon  # one segment: the plain rollout
+        (plain,) = coarse.landing_rows(world, one, out)
+        assert {k: row[k] for k in VERDICTS} == {k: plain[k] for k in VERDICTS}, specs[i]
+        for k in ("restitution", "escape_margin", "peak_force_N", "ft_fraction"):
+            assert row[k] == pytest.approx(plain[k], rel=1e-3, abs=1e-9), (specs[i], k)
 
 
 def test_emulation_config_flies_briefly_at_the_candidate_velocity(cfg):
