@@ -8,6 +8,9 @@ import numpy as np
 from PIL import Image
 
 CHROMIUM = "/usr/bin/chromium"
+WAIT_MS = 240_000
+"""Bound of every wait on a page [ms]: software-rendered Chromium on a loaded 2-core
+machine can take minutes to show the console; only a broken page reaches it."""
 ARGS = [
     "--no-sandbox",
     "--disable-gpu",

@@ -14,7 +14,7 @@ import pytest
 from app.config import load
 from app.ui.console import ConsoleServer, run_console
 from tests._wait import BOUND_S, wait_until
-from tests.ui.browser import ARGS, CHROMIUM, looks_rendered, pixels
+from tests.ui.browser import ARGS, CHROMIUM, WAIT_MS, looks_rendered, pixels
 
 pytestmark = [pytest.mark.browser, pytest.mark.realtime]
 TOKEN = "e2e-token-42"
@@ -78,20 +78,21 @@ def test_console_in_browsers(console: tuple[ConsoleServer, object], tmp_path: Pa
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         op = browser.new_context(viewport={"width": 1100, "height": 720}).new_page()
-        op.set_default_timeout(90_000)  # a loaded CI machine
+        op.set_default_timeout(WAIT_MS)  # a loaded CI machine
         op.goto(con.url)
-        op.get_by_text("Unlock control").wait_for(timeout=90_000)
+        op.get_by_text("Unlock control").wait_for(timeout=WAIT_MS)
         # meshes arrive and render; a loaded machine may take a while (bounded wait)
         wait_until(
             lambda: looks_rendered(
                 pixels(op.screenshot(path=str(tmp_path / "operator.png")))[120:650, 20:420]
             ),
+            WAIT_MS / 1000,
             what="the 3D view to render (still blank)",
         )
 
         by_label(op, "Operator token").locator("input").fill(TOKEN)
         op.get_by_text("Unlock control").click()
-        op.get_by_text("You are the operator").wait_for(timeout=90_000)
+        op.get_by_text("You are the operator").wait_for(timeout=WAIT_MS)
 
         track = by_label(op, "Stiffness K [N/m]").locator(".mantine-Slider-track")
         box = track.bounding_box()
@@ -121,9 +122,9 @@ def test_console_in_browsers(console: tuple[ConsoleServer, object], tmp_path: Pa
         assert np.abs(q - q[0]).max() < 1e-4, "the arm still moves after the E-stop"
 
         viewer = browser.new_context(viewport={"width": 1100, "height": 720}).new_page()
-        viewer.set_default_timeout(90_000)  # a loaded CI machine
+        viewer.set_default_timeout(WAIT_MS)  # a loaded CI machine
         viewer.goto(con.url)
-        viewer.get_by_text("You are a viewer").wait_for(timeout=90_000)
+        viewer.get_by_text("You are a viewer").wait_for(timeout=WAIT_MS)
         vtrack = by_label(viewer, "Stiffness K [N/m]").locator(".mantine-Slider-track")
         vbox = vtrack.bounding_box()
         assert vbox is not None
@@ -191,22 +192,22 @@ def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, objec
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         viewer = browser.new_context(viewport={"width": 1000, "height": 700}).new_page()
-        viewer.set_default_timeout(90_000)  # a loaded CI machine
+        viewer.set_default_timeout(WAIT_MS)  # a loaded CI machine
         viewer.goto(con.url)  # opened before Start
-        viewer.get_by_text("You are a viewer").wait_for(timeout=60_000)
+        viewer.get_by_text("You are a viewer").wait_for(timeout=WAIT_MS)
         op_ctx = browser.new_context(viewport={"width": 1000, "height": 700})
         op = op_ctx.new_page()
-        op.set_default_timeout(90_000)  # a loaded CI machine
+        op.set_default_timeout(WAIT_MS)  # a loaded CI machine
         op.goto(con.url)
-        op.get_by_text("Unlock control").wait_for(timeout=60_000)
+        op.get_by_text("Unlock control").wait_for(timeout=WAIT_MS)
         by_label(op, "Operator token").locator("input").fill(TOKEN)
         op.get_by_text("Unlock control").click()
-        op.get_by_text("You are the operator").wait_for(timeout=90_000)
-        op.locator('[data-safety-state="IDLE"]').wait_for(timeout=90_000)
+        op.get_by_text("You are the operator").wait_for(timeout=WAIT_MS)
+        op.locator('[data-safety-state="IDLE"]').wait_for(timeout=WAIT_MS)
 
         op.get_by_role("button", name="Start").click()
         wait_until(lambda: snap_of(con).running)
-        op.locator('[data-safety-state="RUNNING"]').wait_for(timeout=90_000)
+        op.locator('[data-safety-state="RUNNING"]').wait_for(timeout=WAIT_MS)
         wait_until(lambda: snap_of(con).contact, 180.0, what="the landing (contact)")
         viewer.get_by_role("button", name="EMERGENCY STOP").click()
         wait_until(lambda: snap_of(con).safety_state == "FAULT")
@@ -216,8 +217,8 @@ def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, objec
             assert s1.t_s == s0.t_s, "sim time moved after the E-STOP"
             assert s1.reference_p_B_W is not None
             np.testing.assert_array_equal(s1.reference_p_B_W, s0.reference_p_B_W)
-        op.locator('[data-safety-state="FAULT"]').wait_for(timeout=90_000)
-        viewer.locator('[data-safety-state="FAULT"]').wait_for(timeout=90_000)
+        op.locator('[data-safety-state="FAULT"]').wait_for(timeout=WAIT_MS)
+        viewer.locator('[data-safety-state="FAULT"]').wait_for(timeout=WAIT_MS)
 
         uuid = con.plots.handles[2]._impl.uuid  # the Fig. 8 velocity chart
         rng = velocity_chart_range(viewer, uuid)
@@ -228,13 +229,13 @@ def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, objec
         assert x_max - x_min <= 1.5 * span, rng
 
         op.get_by_role("button", name="Reset").click()  # refused: not acknowledged
-        op.get_by_text("Acknowledge fault", exact=False).first.wait_for(timeout=90_000)
+        op.get_by_text("Acknowledge fault", exact=False).first.wait_for(timeout=WAIT_MS)
         assert snap_of(con).safety_state == "FAULT"
         op.get_by_role("button", name="Acknowledge fault").click()
         wait_until(lambda: snap_of(con).safety_acknowledged)
         op.get_by_role("button", name="Reset").click()
         wait_until(lambda: snap_of(con).safety_state == "IDLE")
-        op.locator('[data-safety-state="IDLE"]').wait_for(timeout=90_000)
+        op.locator('[data-safety-state="IDLE"]').wait_for(timeout=WAIT_MS)
 
         op.get_by_role("button", name="Start").click()
         wait_until(lambda: snap_of(con).running)
@@ -252,5 +253,5 @@ def test_viewer_estop_during_a_landing(light_console: tuple[ConsoleServer, objec
         op_ctx.close()  # the operator's browser goes away
         wait_until(lambda: snap_of(con).safety_state == "PAUSED")
         assert "operator disconnected" in snap_of(con).safety_reason
-        viewer.locator('[data-safety-state="PAUSED"]').wait_for(timeout=90_000)
+        viewer.locator('[data-safety-state="PAUSED"]').wait_for(timeout=WAIT_MS)
         browser.close()
