@@ -46,11 +46,13 @@ def on_samples(
     n: int,
     step: Callable[[], object],
     until: Callable[[], object] | None = None,
+    after_seq: int | None = None,
 ) -> int:
     """Up to ``n`` cycles of ``step``, each on a new sample of ``sensor`` (the F/T
     stream clocks them, so no cycle finds stale data however the machine schedules the
-    device threads); stop early once ``until()`` holds. Returns the cycles run."""
-    seq = None
+    device threads); the first on a sample other than ``after_seq`` (None: any). Stops
+    early once ``until()`` holds. Returns the cycles run."""
+    seq = after_seq
     for i in range(n):
         s = sensor.wait_for_sample(seq, BOUND_S)
         assert s is not None and s.seq != seq, f"no new F/T sample within {BOUND_S:g} s"

@@ -77,7 +77,7 @@ class MiniLoop:
     def run(self, n: int, until_fault: bool = False) -> int:
         """Run up to n cycles, each on a new F/T sample; return the cycles run."""
         done = (lambda: self.sup.state is SafetyState.FAULT) if until_fault else None
-        return on_samples(self.rig.sensor, n, self.step, until=done)
+        return on_samples(self.rig.sensor, n, self.step, until=done, after_seq=self._seq)
 
     def run_paced(self, n: int, until_fault: bool = False) -> int:
         """Run up to n cycles at the period (absolute deadlines), new sample or not;
