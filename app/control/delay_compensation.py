@@ -232,7 +232,9 @@ class ForcePredictor:
         if len(self._fc) < self.window or len(self._past) <= self.delay_steps:
             return np.asarray(wrench_W, dtype=float)
         th = self.contact_threshold_N
-        k = tuple(self._stiffness(i) if abs(fc[i]) > th else 0.0 for i in range(3))
+        k = tuple(  # in contact: the measured force too (acceleration noise is not contact)
+            self._stiffness(i) if abs(fc[i]) > th and abs(f[i]) > th else 0.0 for i in range(3)
+        )
         self.k_N_m = k
         out = [fc[i] - k[i] * (float(p_virtual_W[i]) - old[3 + i]) - mp * a[i] for i in range(3)]
         return np.array((out[0], out[1], out[2], f[3], f[4], f[5]))

@@ -22,6 +22,13 @@ with :math:`h = \max(D/\Delta t, h_{min})` cycles, :math:`\overline{j^2}` the me
 :math:`\sigma \sqrt{\sum w_j^2}` (0.023 rad/s^2 for h = 10, one count of 6e-6 rad). The angles
 are the measurement; the reported velocity is not used (it is a function of the same angle
 samples: no information they lack, only its filter's lag and noise).
+
+How the predictor uses it (measured, not yet understood): it treats this estimate as its
+acceleration *signal* and delays it like the tip positions, so a wrench sample of age D is
+paired with the acceleration of age D + h and the "now" term uses the one of age h. That
+gives -0.9 % restitution error at 10 ms on astro_landing. The pairing the derivation asks
+for (age D with the sample, the virtual body's acceleration now) ran away after the rebound
+(+1 m/s^2 upward), and so did age D with the differenced reported velocity as "now".
 """
 
 from __future__ import annotations
