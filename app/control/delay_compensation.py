@@ -19,6 +19,12 @@ payload's inertial force of now is put back:
 
 .. math::  q(t) = F_c(t-D) - \hat k\,\big(x_v(t) - x_m(t-D)\big) - m_p a_m(t).
 
+On the simulated arm (encoders, :mod:`app.sim.arm_interface`) the acceleration is not the
+difference of measured joint rates (one encoder count would be a metre per second squared)
+but the encoder angles' quadratic smoother of
+:class:`~app.control.joint_estimator.JointAccelerationSmoother` (its docstring says how it
+pairs). An axis counts as in contact only while the measured force exceeds the threshold too,
+so an acceleration estimate's noise never turns into a (clipped, hence braking) stiffness.
 Pairing the force with the measured pose of the same instant makes the estimate and the
 prediction independent of the arm's servo lag and command latency (the virtual pose ``x_v``
 is where the arm is being sent). Only the known sensor delay is used; nothing from the

@@ -23,12 +23,14 @@ with :math:`h = \max(D/\Delta t, h_{min})` cycles, :math:`\overline{j^2}` the me
 are the measurement; the reported velocity is not used (it is a function of the same angle
 samples: no information they lack, only its filter's lag and noise).
 
-How the predictor uses it (measured, not yet understood): it treats this estimate as its
-acceleration *signal* and delays it like the tip positions, so a wrench sample of age D is
-paired with the acceleration of age D + h and the "now" term uses the one of age h. That
-gives -0.9 % restitution error at 10 ms on astro_landing. The pairing the derivation asks
-for (age D with the sample, the virtual body's acceleration now) ran away after the rebound
-(+1 m/s^2 upward), and so did age D with the differenced reported velocity as "now".
+How the predictor uses it: as its acceleration signal, delayed by D like the tip positions.
+With h = D its output is then :math:`F_m + m_p a(t-2D) - m_p a(t-D) - \hat k\,\Delta x =
+F_c(t-D) - \hat k\,\Delta x - m_p\,[2a(t-D) - a(t-2D)]`: the payload's inertial force now
+from the acceleration extrapolated linearly over the delay (the stiffness regression's
+force is shifted by :math:`m_p(a(t-2D) - a(t-D))`). Measured on astro_landing at 10 ms:
+-1.7 % restitution error; pairing the regression's force exactly (a(t - D)) with the same
+extrapolation: -3.5 %; the virtual body's acceleration as "now": the arm rocks and faults
+on the sensor's torque range (Ty); no extrapolation (a(t - D) as "now"): -13 %.
 """
 
 from __future__ import annotations
