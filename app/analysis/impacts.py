@@ -88,6 +88,9 @@ class ImpactRow:
     """ke_before - ke_after [J]."""
     peak_force_N: float
     """Maximum norm of the summed foot forces [N]."""
+    tangential_normal_ratio: float = math.nan
+    """Largest over the feet of |tangential impulse| / normal impulse [-]: the friction the
+    contact used (feet hold while it stays below mu). NaN with no normal impulse."""
 
     def as_dict(self) -> dict[str, object]:
         """The row as a flat dict (feet as a comma-separated string)."""
@@ -237,6 +240,20 @@ def _split(v: np.ndarray, n: np.ndarray) -> tuple[float, float]:
     return vn, float(np.linalg.norm(v - vn * n))
 
 
+def tangential_normal_ratio(
+    t_s: np.ndarray, foot_force_W: np.ndarray, normal_W: np.ndarray, ev: ContactEvent
+) -> float:
+    """Largest over the feet of |integral of F_t| / integral of F_n over one event [-]."""
+    sl = slice(max(ev.i_start - 1, 0), min(ev.i_end + 1, t_s.shape[0]))
+    F, t = foot_force_W[sl], t_s[sl]
+    fn = F @ normal_W  # (m, k)
+    ft = F - fn[..., None] * normal_W  # (m, k, 3)
+    jn = np.trapezoid(fn, t, axis=0)  # (k,)
+    jt = np.linalg.norm(np.trapezoid(ft, t, axis=0), axis=1)
+    touched = jn > 1e-9
+    return float((jt[touched] / jn[touched]).max()) if touched.any() else math.nan
+
+
 def ledger(
     t_s: ArrayLike,
     foot_force_W: ArrayLike,
@@ -292,6 +309,7 @@ def ledger(
                 ke_after_J=ke1,
                 energy_absorbed_J=ke0 - ke1,
                 peak_force_N=float(np.linalg.norm(F_sum[ev.i_start : ev.i_end], axis=1).max()),
+                tangential_normal_ratio=tangential_normal_ratio(t, F, n, ev),
             )
         )
     return rows

@@ -96,7 +96,9 @@ def predictions(run: Any) -> list[dict[str, Any]]:
     """eq. (17)-(28) predictions beside the first impact, emulation and reference."""
     first, ref = _first(run.ledger_emu), _first(run.ledger_ref)
     try:
-        p = predict_from_config(run.cfg, first.approach_normal_m_s if first else None)
+        ratio = first.tangential_normal_ratio if first else math.nan
+        measured = ratio if math.isfinite(ratio) else None
+        p = predict_from_config(run.cfg, first.approach_normal_m_s if first else None, measured)
     except Exception:  # noqa: BLE001 - predictions need the robot model; report anyway
         return response_rows(run)
 
@@ -114,7 +116,8 @@ def predictions(run: Any) -> list[dict[str, Any]]:
             "reference": NAN,
         },
         {
-            "quantity": "contact stiffness K [N/m] (eq. 17 limbs + surface; measured: M (π/Δt)²)",
+            "quantity": f"contact stiffness K [N/m] (eq. 17, {p.foot_regime} feet, + surface; "
+            "measured: M (π/Δt)²)",
             "predicted": p.stiffness_N_m,
             "emulation": k_implied(first),
             "reference": k_implied(ref),
@@ -144,8 +147,28 @@ def predictions(run: Any) -> list[dict[str, Any]]:
             "reference": getattr(ref, "impulse_Ns", NAN),
         },
         {
-            "quantity": "approach-velocity bound [m/s] (eq. 27-28; ∞ on a flat table)",
-            "predicted": p.approach_velocity_bound_m_s,
+            "quantity": "feet: held if tangential/normal force ratio ≤ μ, else sliding",
+            "predicted": f"{p.foot_regime} (ratio {p.tangential_normal_ratio:.2f} "
+            f"{p.ratio_source}, μ = {p.friction:g})",
+            "emulation": getattr(first, "tangential_normal_ratio", NAN),
+            "reference": getattr(ref, "tangential_normal_ratio", NAN),
+        },
+        {
+            "quantity": "limb normal stiffness [N/m], held / sliding foot (eq. 17)",
+            "predicted": (p.limb_stiffness_held_N_m, p.limb_stiffness_sliding_N_m),
+            "emulation": NAN,
+            "reference": NAN,
+        },
+        {
+            "quantity": "no slip: μ ≥ tan θ",
+            "predicted": f"{'holds' if p.no_slip else 'slips'} (μ = {p.friction:g}, "
+            f"tan θ = {p.friction_needed:.3g})",
+            "emulation": NAN,
+            "reference": NAN,
+        },
+        {
+            "quantity": "eq. (28) as printed [s/kg: dimensionally wrong], vs approach [m/s]",
+            "predicted": p.approach_velocity_bound_as_printed,
             "emulation": getattr(first, "approach_normal_m_s", NAN),
             "reference": getattr(ref, "approach_normal_m_s", NAN),
         },

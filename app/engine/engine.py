@@ -399,6 +399,7 @@ class Engine:
             predicted_duration_s=pred.contact_duration_s,
             predicted_peak_force_N=pred.contact_force_peak_N,
             predicted_mean_force_N=pred.contact_force_mean_N,
+            predicted_feet=pred.foot_regime if pred.limb_normal_stiffness_N_m else "",
         )
         self._impacts = [r for r in self._impacts if r.world != world] + [row]
         self._impacts.sort(key=lambda r: r.world)

@@ -45,14 +45,17 @@ _BOUND_KEYS = (
 
 
 def _bound_for(cfg: Any, key: str) -> Any:
-    """eq. (27)-(28) approach-velocity bound as a function of the swept value, for the keys
-    it depends on (tilt, mass) or is compared with (approach velocity); else None."""
+    """The paper's eq. (28) as printed (dimensionally wrong, SI numbers only) as a function
+    of the swept value, for the keys it depends on (tilt, mass) or is compared with
+    (approach velocity); else None."""
     if key not in _BOUND_KEYS:
         return None
     from app.analysis.predictions import predict_from_config
     from app.experiments.sweep import apply_value
 
-    return lambda v: predict_from_config(apply_value(cfg, key, v)).approach_velocity_bound_m_s
+    return lambda v: (
+        predict_from_config(apply_value(cfg, key, v)).approach_velocity_bound_as_printed
+    )
 
 
 def _yaml_value(raw: str) -> Any:

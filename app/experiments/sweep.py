@@ -239,7 +239,8 @@ def plot_sweep(
     """Restitution (emulation, reference) and its error against the swept value.
 
     Compared sweeps (rows with "compare_value") draw one emulation line per value.
-    bound: eq. (28) approach-velocity bound as a function of the swept value [m/s]; drawn
+    bound: the paper's eq. (28) as printed, as a function of the swept value (its units
+    are s/kg: dimensionally wrong, drawn beside the approach speed for comparison); drawn
     on a second axis with the approach velocities (tilt and velocity sweeps).
     """
     import matplotlib
@@ -283,7 +284,12 @@ def plot_sweep(
         xs = sorted({float(r.value) for r in ok_all})
         b = a0.twinx()
         yb = [bound(v) for v in xs]
-        b.plot(xs, [y if math.isfinite(y) else math.nan for y in yb], "k:", label="eq. (28) bound")
+        b.plot(
+            xs,
+            [y if math.isfinite(y) else math.nan for y in yb],
+            "k:",
+            label="eq. (28) as printed (s/kg)",
+        )
         b.plot(
             [float(r.value) for r in ok_all],
             [_approach(r) for r in ok_all],

@@ -55,6 +55,9 @@ class LiveImpact(msgspec.Struct, frozen=True):
     """Peak of the half-sine contact force, sqrt(m K) v [N]."""
     predicted_mean_force_N: float
     """Mean contact force, eq. (21) [N]."""
+    predicted_feet: str = ""
+    """Which eq. (17) limb stiffness the prediction used: 'held' or 'sliding' feet (from mu
+    and the tangential / normal force ratio a held foot needs); '' for the probe."""
 
 
 class WorldMetrics(msgspec.Struct, frozen=True, omit_defaults=True):

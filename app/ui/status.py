@@ -48,7 +48,9 @@ def impact_table(rows: Sequence[LiveImpact], max_rows: int = 6) -> str:
             f"{_pair(m.peak_force, r.predicted_peak_force_N, '.1f')} | "
             f"{_pair(1e3 * m.contact_duration, 1e3 * r.predicted_duration_s, '.0f')} |"
         )
-    note = "**Impacts** — measured (prediction: elastic rebound, eq. 20 Δt, eq. 21 F)\n\n"
+    note = "**Impacts** — measured (prediction: elastic rebound, eq. 20 Δt, eq. 21 F"
+    feet = next((r.predicted_feet for r in reversed(rows) if r.predicted_feet), "")
+    note += f"; eq. 17 with {feet} feet)\n\n" if feet else ")\n\n"
     return note + head + "\n".join(lines)
 
 

@@ -9,10 +9,14 @@ import pytest
 
 from app.analysis.impacts import detect_contacts, summarize_impact
 from app.analysis.predictions import (
-    approach_velocity_bound,
+    approach_velocity_bound_as_printed,
     contact_duration,
     contact_force_mean,
+    foot_regime,
+    held_force_ratio,
+    held_normal_stiffness,
     limb_compliance,
+    no_slip,
     normal_stiffness,
     predict_from_config,
     quasi_static_check,
@@ -65,14 +69,48 @@ def test_eq20_eq21_consistent_with_momentum() -> None:
     assert contact_force_mean(m, K, v) * contact_duration(m, K) == pytest.approx(2 * m * v)
 
 
-def test_velocity_bound_shrinks_with_tilt() -> None:
-    """The eq. (27) bound is unlimited on a flat surface and falls as the tilt grows."""
+def test_no_slip_is_mu_against_tan_theta_and_eq28_is_kept_as_printed() -> None:
+    """mu >= tan(theta) holds up to atan(0.6) = 30.96 deg, at any approach speed; the
+    printed eq. (28) (units s/kg) is kept, as printed, for comparison."""
+    assert no_slip(0.6, 0.0) and no_slip(0.6, math.radians(30.9))
+    assert not no_slip(0.6, math.radians(31.0))
     m, K, mu = 10.0, 8000.0, 0.6
-    assert math.isinf(approach_velocity_bound(m, K, mu, 0.0))
-    b = [approach_velocity_bound(m, K, mu, math.radians(a)) for a in (5, 15, 30)]
-    assert b[0] > b[1] > b[2] > 0
-    printed = approach_velocity_bound(m, K, mu, math.radians(30), as_printed=True)
+    printed = approach_velocity_bound_as_printed(m, K, mu, math.radians(30))
     assert printed == pytest.approx(math.tan(math.radians(30)) * mu * contact_duration(m, K) / 20)
+    assert approach_velocity_bound_as_printed(m, K, mu, 0.0) == 0.0  # "no landing on flat"
+
+
+def test_held_foot_stiffness_is_the_pinned_static_solve() -> None:
+    """A held foot pressed by delta along n takes f = J^-T K J^-1 delta (pin the foot, solve
+    the joints): its normal stiffness is n^T C^-1 n, never below the sliding 1 / n^T C n,
+    equal when n is a principal direction; the ratio is what friction must supply."""
+    J = np.array([[0.10, 0.05, 0.0], [0.0, 0.13, 0.02], [0.03, 0.0, 0.08]])
+    k = np.array([10.0, 6.0, 6.0])
+    C = limb_compliance(J, k)
+    n = np.array([0.0, 0.0, 1.0])
+    f = np.linalg.solve(J.T, k * np.linalg.solve(J, n))  # force per metre of push
+    assert held_normal_stiffness(C, n) == pytest.approx(f @ n, rel=1e-9)
+    assert held_force_ratio(C, n) == pytest.approx(np.hypot(f[0], f[1]) / f[2], rel=1e-9)
+    assert held_normal_stiffness(C, n) > normal_stiffness(C, n)
+    w, V = np.linalg.eigh(C)
+    assert held_normal_stiffness(C, V[:, 0]) == pytest.approx(normal_stiffness(C, V[:, 0]))
+    assert foot_regime(0.6, 0.35) == "held" and foot_regime(0.6, 0.61) == "sliding"
+
+
+def test_astro_feet_hold_on_the_landing_table() -> None:
+    """ASTRO's feet need a tangential/normal ratio of 0.35 < mu = 0.6 to hold: eq. (17)
+    with held feet (1764 N/m per limb, not the sliding 679 N/m) applies; a measured ratio
+    above mu switches to sliding feet and a longer, softer contact."""
+    cfg = load("astro_landing")
+    held = predict_from_config(cfg)
+    assert held.foot_regime == "held" and held.ratio_source == "model"
+    assert held.tangential_normal_ratio == pytest.approx(0.352, abs=0.002)
+    assert held.limb_stiffness_held_N_m == pytest.approx(1764, abs=1)
+    assert held.limb_stiffness_sliding_N_m == pytest.approx(679, abs=1)
+    sliding = predict_from_config(cfg, measured_ratio=0.8)
+    assert sliding.foot_regime == "sliding" and sliding.ratio_source == "measured"
+    assert sliding.contact_duration_s > 1.2 * held.contact_duration_s
+    assert sliding.contact_force_peak_N < held.contact_force_peak_N
 
 
 def test_astro_prediction_uses_all_six_limbs_on_flat_ground() -> None:
