@@ -102,7 +102,13 @@ def format_summary(summary: RunSummary) -> str:
             ("period_s", "period", "s"),
         ):
             vals = [_fmt(getattr(d, key), unit) for d in (resp.emulation, resp.closed_form)]
-            lines.append(f"{label:32s}" + "".join(f"{v:>16s}" for v in vals))
+            mark = "" if resp.resolved or vals[0] == "-" else "  (unresolved)"
+            lines.append(f"{label:32s}" + "".join(f"{v:>16s}" for v in vals) + mark)
+        if not resp.resolved:
+            lines.append(
+                f"  unresolved: the {resp.window_s:.3g} s free window cannot resolve the "
+                f"poles (needs >= {resp.window_needed_s:.3g} s): not a measurement"
+            )
     return "\n".join(lines)
 
 

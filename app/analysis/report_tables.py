@@ -15,7 +15,7 @@ import numpy as np
 from app.analysis.impacts import ImpactRow
 from app.analysis.predictions import predict_from_config
 from app.analysis.report_figures import rotation_deg
-from app.analysis.response import closed_form_metrics, damped_response_metrics
+from app.analysis.response import closed_form_metrics, damped_response_metrics, window_needed_s
 
 NAN = math.nan
 
@@ -202,7 +202,16 @@ def response_rows(run: Any) -> list[dict[str, Any]]:
     ze, pe = _free_response(run, run.truth, axis, t_free)
     zr, pr = _free_response(run, run.ref, axis, t_free)
     ax = "xyz"[axis]
+    window = float(run.t[-1] - t_free) if len(run.t) else 0.0
+    needed = window_needed_s(run.mass or c.m[axis], c.K[axis], c.C[axis])
+    fit = "resolved" if window >= needed else "UNRESOLVED: not a measurement"
     return [
+        {
+            "quantity": f"free window [s] ({ax}), needed to resolve the poles",
+            "predicted": needed,
+            "emulation": window,
+            "reference": fit,
+        },
         {
             "quantity": f"damping ratio ζ [-] ({ax})",
             "predicted": cf.damping_ratio,

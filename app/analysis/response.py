@@ -11,6 +11,14 @@ sinusoid are exactly :math:`T_d/2` apart and successive peak-to-trough swings sh
 :math:`e^{-\delta/2}` with the log decrement :math:`\delta = 2\pi\zeta/\sqrt{1-\zeta^2}`;
 swings (not values) make the estimate independent of a constant offset. Overdamped (or
 fewer than four extrema): a least-squares linear-prediction (Prony) fit of the two poles.
+
+What a window can resolve (:func:`window_needed_s`): a pole slower than the window looks
+like an offset or a drift. Measured on the exact admittance response of impedance case 3
+(slow pole 29.8 s) with 10 um of position noise: a window of 0.2 / 0.5 / 1 / 2 slow time
+constants gives zeta -80 / -37 / -1.1 / 0.0 % off the closed form (case 4, 292 s: +109 % at
+0.2, -1 % at 0.5, +0.2 % at 1). So a fit is *resolved* when the free window lasts at least
+the slowest time constant :math:`1/\min|\mathrm{Re}\,s|`, or, oscillating, at least
+:data:`RESOLVE_PERIODS` damped periods (the log decrement then has its swings).
 """
 
 from __future__ import annotations
@@ -44,6 +52,26 @@ def closed_form_metrics(m: float, K: float, C: float) -> ResponseMetrics:
     if zeta >= 1.0:
         return ResponseMetrics(zeta, None)
     return ResponseMetrics(zeta, 2.0 * math.pi / (wn * math.sqrt(1.0 - zeta * zeta)))
+
+
+RESOLVE_PERIODS = 2.0
+"""Damped periods a window needs for the log decrement of an oscillating response [-]."""
+
+
+def window_needed_s(m: float, K: float, C: float) -> float:
+    r"""Shortest free-response window that resolves the poles of :math:`m s^2 + C s + K`
+    [s]: the slowest time constant, or :data:`RESOLVE_PERIODS` damped periods when it
+    oscillates, whichever is shorter; inf when a pole is at 0 (K = 0 or C = K = 0: a drift
+    has no damping ratio to fit)."""
+    if m <= 0.0 or K < 0.0 or C < 0.0:
+        raise EmulatorError(f"need m > 0, K >= 0, C >= 0; got m={m}, K={K}, C={C}")
+    if K == 0.0:
+        return math.inf
+    s = np.roots([m, C, K]).astype(complex)
+    slowest = float(np.abs(s.real).min())
+    tau = math.inf if slowest == 0.0 else 1.0 / slowest
+    wd = float(np.abs(s.imag).max())
+    return min(tau, RESOLVE_PERIODS * 2.0 * math.pi / wd) if wd > 0.0 else tau
 
 
 def _extrema(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -40,6 +40,11 @@ def _impact_reasons(world: str, m: WorldMetrics) -> list[str]:
 def _response_reasons(response: PulseResponse) -> list[str]:
     if response.emulation.damping_ratio is None:
         return [f"free response along {response.axis}: no damping ratio could be fitted"]
+    if not response.resolved:
+        return [
+            f"free response along {response.axis}: unresolved, the {response.window_s:.3g} s "
+            f"window cannot resolve the poles (needs >= {response.window_needed_s:.3g} s)"
+        ]
     return []
 
 

@@ -113,19 +113,22 @@ def _response(t: np.ndarray, truths: list[BodyTruth], axis: int, t_free: float) 
 def _pulse_responses(
     session: Session, t: np.ndarray, truths: list[BodyTruth]
 ) -> PulseResponse | None:
-    from app.analysis.response import closed_form_metrics
+    from app.analysis.response import closed_form_metrics, window_needed_s
 
     pulse = session.cfg.experiment.pulse
     if pulse is None:
         return None
     axis = int(np.argmax(np.abs(pulse.wrench_W[:3])))
     c = session.controller.params
-    zeta, period = closed_form_metrics(session.body.mass_kg, float(c.K[axis]), float(c.C[axis]))
+    m, K, C = session.body.mass_kg, float(c.K[axis]), float(c.C[axis])
+    zeta, period = closed_form_metrics(m, K, C)
     t_free = pulse.start_s + pulse.duration_s
     return PulseResponse(
         axis="xyz"[axis],
         closed_form=DampedResponse(zeta, period),
         emulation=_response(t, truths, axis, t_free),
+        window_s=float(t[-1] - t_free) if len(t) else 0.0,
+        window_needed_s=window_needed_s(m, K, C),
     )
 
 

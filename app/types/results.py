@@ -138,6 +138,16 @@ class PulseResponse(msgspec.Struct, frozen=True):
     """Of the emulated mass with the controller's K and C along that axis."""
     emulation: DampedResponse
     """Measured on the emulated body's base position."""
+    window_s: float
+    """Length of the free response measured (pulse end to run end or first fault) [s]."""
+    window_needed_s: float
+    """Shortest window that resolves the closed form's poles [s]
+    (:func:`app.analysis.response.window_needed_s`)."""
+
+    @property
+    def resolved(self) -> bool:
+        """The window was long enough for the fit (a shorter one is not a measurement)."""
+        return self.window_s >= self.window_needed_s
 
 
 class LogState(msgspec.Struct, frozen=True):

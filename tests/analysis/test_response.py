@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.analysis.response import closed_form_metrics, damped_response_metrics
+from app.analysis.response import closed_form_metrics, damped_response_metrics, window_needed_s
 from app.errors import EmulatorError
 
 
@@ -68,3 +68,40 @@ def test_closed_form_values() -> None:
     assert closed_form_metrics(4.0, 0.0, 1.0).period_s is None
     with pytest.raises(EmulatorError):
         closed_form_metrics(0.0, 1.0, 1.0)
+
+
+def test_window_needed_is_the_slowest_time_constant_or_two_periods() -> None:
+    """Overdamped: 1 / min|Re s| of m s^2 + C s + K (case 3: 29.75 s); oscillating: the
+    shorter of that and two damped periods; a pole at 0 (K = 0) is never resolved."""
+    m = 14.62
+    s_slow = (-60 + math.sqrt(60**2 - 4 * m * 2)) / (2 * m)
+    assert window_needed_s(m, 2.0, 60.0) == pytest.approx(-1 / s_slow, rel=1e-9)
+    zeta, period = closed_form_metrics(m, 200.0, 4.0)
+    assert period is not None
+    assert window_needed_s(m, 200.0, 4.0) == pytest.approx(2 * period, rel=1e-9)
+    assert window_needed_s(m, 200.0, 25.0) == pytest.approx(2 * m / 25.0, rel=1e-9)
+    assert math.isinf(window_needed_s(m, 0.0, 1.0))
+
+
+@pytest.mark.parametrize(
+    ("preset", "resolved"),
+    [
+        ("impedance_case1", True),
+        ("impedance_case2", True),
+        ("impedance_case3", True),
+        ("impedance_case4", False),
+    ],
+)
+def test_impedance_presets_run_long_enough_to_resolve_their_poles(preset, resolved) -> None:
+    """Cases 1-3 run long enough after the pulse for their poles; case 4 (a 292 s time
+    constant, beyond the arm's workspace) is the drift demo and is reported unresolved."""
+    from app.config import load
+    from app.model.emulated import emulated_body
+
+    cfg = load(preset)
+    pulse = cfg.experiment.pulse
+    assert pulse is not None
+    window = cfg.experiment.duration_s - pulse.start_s - pulse.duration_s
+    c = cfg.controller
+    needed = window_needed_s(emulated_body(cfg).mass_kg, c.K[2], c.C[2])
+    assert (window >= needed) is resolved

@@ -51,9 +51,15 @@ def test_metrics_that_do_not_apply_are_named() -> None:
 def test_a_pulse_experiment_is_judged_on_its_response_fit() -> None:
     """With a pulse, no contact is expected; a missing damping-ratio fit is the reason."""
     none = WorldMetrics.no_contact()
-    fitted = PulseResponse("z", DampedResponse(0.1, 1.0), DampedResponse(0.11, 1.01))
+    fitted = PulseResponse("z", DampedResponse(0.1, 1.0), DampedResponse(0.11, 1.01), 7.4, 3.4)
     assert invalid_reasons(OK, none, none, fitted) == ()
-    unfit = PulseResponse("z", DampedResponse(0.1, 1.0), DampedResponse(None, None))
+    unfit = PulseResponse("z", DampedResponse(0.1, 1.0), DampedResponse(None, None), 7.4, 3.4)
     assert invalid_reasons(OK, none, none, unfit) == (
         "free response along z: no damping ratio could be fitted",
+    )
+    short = PulseResponse("z", DampedResponse(5.5, None), DampedResponse(2.2, None), 5.4, 29.8)
+    assert not short.resolved
+    assert invalid_reasons(OK, none, none, short) == (
+        "free response along z: unresolved, the 5.4 s window cannot resolve the poles "
+        "(needs >= 29.8 s)",
     )

@@ -69,12 +69,14 @@ def test_summary_json_leaves_out_a_missing_response_but_keeps_a_null_fidelity() 
         "invalid",
     ]
     assert to_builtins(s)["fidelity"] is None
-    resp = PulseResponse("z", DampedResponse(0.04, 1.7), DampedResponse(None, None))
+    resp = PulseResponse("z", DampedResponse(0.04, 1.7), DampedResponse(None, None), 7.4, 3.4)
     with_resp = to_builtins(RunSummary("x", s.emulation, s.reference, 12.0, None, *OK, resp))
     assert with_resp["response"] == {
         "axis": "z",
         "closed_form": {"damping_ratio": 0.04, "period_s": 1.7},
         "emulation": {"damping_ratio": None, "period_s": None},
+        "window_s": 7.4,
+        "window_needed_s": 3.4,
     }
 
 

@@ -4,7 +4,9 @@
 experiment:
   name: impedance_case4
   description: "Impedance case 4, K < C near zero: near free-floating drift."
-  duration_s: 6.0
+  duration_s: 6.0           # a drift demo: the poles (time constant 292 s, period 242 s)
+                            # need a >= 292 s window and a ~0.9 m excursion, beyond the
+                            # arm's workspace; the fit is reported unresolved
   start_height_m: 0.35
   pulse: {start_s: 0.5, duration_s: 0.1, wrench_W: [0, 0, 4, 0, 0, 0]}
 controller:
