@@ -90,6 +90,7 @@ def format_summary(summary: RunSummary) -> str:
     e, r = emu.restitution, ref.restitution
     if e is not None and r:
         lines.append(f"{'restitution error':32s}{100 * (e - r) / r:>15.1f}%")
+    lines += _beyond_lines(summary)
     lines += _safety_lines(summary)
     resp = summary.response
     if resp is not None:
@@ -110,6 +111,38 @@ def format_summary(summary: RunSummary) -> str:
                 f"poles (needs >= {resp.window_needed_s:.3g} s): not a measurement"
             )
     return "\n".join(lines)
+
+
+BEYOND_ROWS = [
+    ("energy_restitution", "energy restitution (KE out/in)", ""),
+    ("compression_peak_force_N", "compression peak force", "N"),
+    ("v_tangential_out_m_s", "tangential speed after", "m/s"),
+    ("tangential_normal_ratio", "foot tangential/normal", ""),
+]
+
+
+def _beyond_lines(summary: RunSummary) -> list[str]:
+    """The first impact beyond the normal axis, both worlds (when both touched)."""
+    a, b = summary.emulation.beyond_normal, summary.reference.beyond_normal
+    if a is None or b is None:
+        return []
+    lines = [
+        f"{label:32s}{_fmt(getattr(a, key), unit):>16s}{_fmt(getattr(b, key), unit):>16s}"
+        for key, label, unit in BEYOND_ROWS
+    ]
+    k = max(range(3), key=lambda i: max(abs(a.omega_after_rad_s[i]), abs(b.omega_after_rad_s[i])))
+    wa, wb = a.omega_after_rad_s[k], b.omega_after_rad_s[k]
+    lines.append(
+        f"{'spin after (w' + 'xyz'[k] + ')':32s}{_fmt(wa, 'rad/s'):>16s}{_fmt(wb, 'rad/s'):>16s}"
+    )
+    err = summary.fidelity.omega_after_error_pct if summary.fidelity else None
+    if err is not None:
+        lines.append(f"{'spin error':32s}{err:>15.1f}%")
+    slip = [", ".join(str(f) for f in x.feet_slipping) or "none" for x in (a, b)]
+    lines.append(f"{'feet slipping':32s}{slip[0]:>16s}{slip[1]:>16s}")
+    applies = ["yes" if x.normal_applies else "no" for x in (a, b)]
+    lines.append(f"{'normal CoM restitution applies':32s}{applies[0]:>16s}{applies[1]:>16s}")
+    return lines
 
 
 def _safety_lines(summary: RunSummary) -> list[str]:

@@ -34,6 +34,11 @@ def _impact_reasons(world: str, m: WorldMetrics) -> list[str]:
         out.append(f"{world}: still in contact at the end, the rebound is not measured")
     if m.restitution is None or not math.isfinite(m.restitution):
         out.append(f"{world}: restitution does not apply (no approach toward the surface)")
+    elif m.beyond_normal is not None and not m.beyond_normal.normal_applies:
+        out.append(
+            f"{world}: the normal CoM restitution does not apply (off-centre impact: the "
+            "body leaves spinning); see its energy restitution"
+        )
     return out
 
 

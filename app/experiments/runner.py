@@ -84,15 +84,40 @@ def _until(
 
 
 def _metrics(
-    t: np.ndarray, truths: list[BodyTruth], normal: np.ndarray, body: EmulatedBody
+    t: np.ndarray, truths: list[BodyTruth], normal: np.ndarray, body: EmulatedBody, cfg: Config
 ) -> WorldMetrics:
-    """Impact metrics on the velocity of the whole emulated body's centre of mass."""
+    """Impact metrics on the velocity of the whole emulated body's centre of mass, and its
+    first impact beyond the normal axis (spin, energy, slip)."""
+    from app.analysis.beyond_normal import beyond_normal
+    from app.analysis.impacts import detect_contacts
+    from app.maths.rotations import quat_to_matrix
+
     n = min(len(t), len(truths))
     if n < 2:
         return WorldMetrics.not_run()
-    tr = _track(truths[-n:], body)
-    m = summarize_impact(t[-n:], tr.foot_force_W, tr.vcom_W, normal, body.mass_kg)
-    return WorldMetrics.no_contact() if m is None else WorldMetrics.of_impact(m)
+    t, tr = t[-n:], _track(truths[-n:], body)
+    m = summarize_impact(t, tr.foot_force_W, tr.vcom_W, normal, body.mass_kg)
+    if m is None:
+        return WorldMetrics.no_contact()
+    events = detect_contacts(t, tr.foot_force_W)
+    R_W_B = quat_to_matrix(truths[-n:][max(events[0].i_start - 1, 0)].quat_W_B)
+    I_W = R_W_B @ _inertia_com_B(cfg, body) @ R_W_B.T
+    extra = beyond_normal(
+        t, tr.foot_force_W, tr.vcom_W, tr.twist_B_W[:, 3:], events, normal, body.mass_kg,
+        I_W, float(cfg.surface.friction),
+    )  # fmt: skip
+    return WorldMetrics.of_impact(m, extra)
+
+
+def _inertia_com_B(cfg: Config, body: EmulatedBody) -> np.ndarray:
+    """(3, 3) inertia of the emulated body about its CoM, axes of B [kg m^2]."""
+    from app.analysis.beyond_normal import body_inertia_com_B
+    from app.model.astro import payload_properties
+
+    p = payload_properties(cfg.robot)
+    return body_inertia_com_B(
+        p.mass_kg, p.com_B, p.inertia_com, body.extra_mass_kg, body.extra_inertia_diag
+    )
 
 
 def _response(t: np.ndarray, truths: list[BodyTruth], axis: int, t_free: float) -> DampedResponse:
@@ -149,6 +174,20 @@ def _fidelity(
     return fidelity(t, _track(emu_truth, eb), _track(ref_truth, eb), normal, eb.mass_kg)
 
 
+def _with_beyond(f: Fidelity | None, emu: WorldMetrics, ref: WorldMetrics) -> Fidelity | None:
+    """The fidelity with the spin and energy-restitution errors of the first impact."""
+    from app.analysis.beyond_normal import spin_error_pct
+
+    a, b = emu.beyond_normal, ref.beyond_normal
+    if f is None or a is None or b is None:
+        return f
+    return msgspec.structs.replace(
+        f,
+        omega_after_error_pct=spin_error_pct(a.omega_after_rad_s, b.omega_after_rad_s),
+        energy_restitution_error=a.energy_restitution - b.energy_restitution,
+    )
+
+
 def safety_report(session: Session) -> SafetyReport:
     """The supervisor's final state and every fault (from the session's safety events)."""
     faults = tuple(
@@ -169,8 +208,8 @@ def summarize(session: Session) -> RunSummary:
     normal = surface_normal_W(session.cfg.surface.tilt_deg)
     safety = safety_report(session)
     t_fault = safety.first_fault_s
-    emulation = _metrics(*_until(t, h.truth, t_fault), normal, session.body)
-    reference = _metrics(t, h.reference, normal, session.body)
+    emulation = _metrics(*_until(t, h.truth, t_fault), normal, session.body, session.cfg)
+    reference = _metrics(t, h.reference, normal, session.body, session.cfg)
     response = _pulse_responses(session, *_until(t, h.truth, t_fault))
     invalid = invalid_reasons(safety, emulation, reference, response)
     return RunSummary(
@@ -178,7 +217,7 @@ def summarize(session: Session) -> RunSummary:
         emulation=emulation,
         reference=reference,
         emulated_mass_kg=float(session.body.mass_kg),
-        fidelity=_fidelity(t, h, normal, session.body, t_fault),
+        fidelity=_with_beyond(_fidelity(t, h, normal, session.body, t_fault), emulation, reference),
         safety=safety,
         valid=not invalid,
         invalid=invalid,

@@ -60,6 +60,34 @@ class LiveImpact(msgspec.Struct, frozen=True):
     and the tangential / normal force ratio a held foot needs); '' for the probe."""
 
 
+class BeyondNormal(msgspec.Struct, frozen=True):
+    """The first impact beyond the normal axis (app.analysis.beyond_normal): spin,
+    tangential speed, energy restitution, compression peak and slip."""
+
+    omega_after_rad_s: tuple[float, float, float]
+    """Angular velocity of B in W after the impact (mean over 0.1-0.4 s after) [rad/s]."""
+    v_tangential_in_m_s: float
+    """CoM speed along the surface before contact [m/s]."""
+    v_tangential_out_m_s: float
+    """CoM speed along the surface after the impact [m/s]."""
+    ke_in_trans_J: float
+    ke_in_rot_J: float
+    ke_out_trans_J: float
+    ke_out_rot_J: float
+    """Kinetic energy of the emulated body before / after, translational and rotational [J]."""
+    energy_restitution: float
+    """sqrt(KE_out / KE_in) [-]: serves tilted and one-foot landings too."""
+    compression_peak_force_N: float
+    """Peak of the summed contact force without the first-touch spike (5 ms average) [N]."""
+    tangential_normal_ratio: float
+    """Largest per-foot |tangential| / normal impulse [-] (feet hold while below mu)."""
+    feet_slipping: tuple[int, ...]
+    """Feet whose force reached Coulomb's cone (slip); the others stuck."""
+    normal_applies: bool
+    """False for an off-centre impact (spin > 10 % of the outgoing energy, or the CoM does
+    not leave the surface): the normal CoM restitution is then not a restitution."""
+
+
 class WorldMetrics(msgspec.Struct, frozen=True, omit_defaults=True):
     """Impact metrics of one world (emulation or reference) over a run, on the velocity of
     the whole emulated body's centre of mass. Build it with one of the three constructors."""
@@ -84,6 +112,8 @@ class WorldMetrics(msgspec.Struct, frozen=True, omit_defaults=True):
     """Whether the contact ended before the run did; only when something touched."""
     contact: bool | None = None
     """Whether anything touched; None (left out) when the world did not run."""
+    beyond_normal: BeyondNormal | None = None
+    """Spin, tangential speed, energy restitution, slip of the first impact (when known)."""
 
     @classmethod
     def not_run(cls) -> WorldMetrics:
@@ -96,9 +126,9 @@ class WorldMetrics(msgspec.Struct, frozen=True, omit_defaults=True):
         return cls(None, None, None, None, None, None, contact=False)
 
     @classmethod
-    def of_impact(cls, m: ImpactMetrics) -> WorldMetrics:
+    def of_impact(cls, m: ImpactMetrics, beyond: BeyondNormal | None = None) -> WorldMetrics:
         """The world's first contact."""
-        return cls(**msgspec.structs.asdict(m), contact=True)
+        return cls(**msgspec.structs.asdict(m), contact=True, beyond_normal=beyond)
 
 
 class Fidelity(msgspec.Struct, frozen=True):
@@ -118,6 +148,11 @@ class Fidelity(msgspec.Struct, frozen=True):
     """Per paired impact: absorbed energy, emulation - reference [J]."""
     n_impacts: tuple[int, int]
     """Contact events in (emulation, reference)."""
+    omega_after_error_pct: float | None = None
+    """Spin after the first impact, emulation vs reference, on the reference's largest
+    component: 100 (w_emu - w_ref) / w_ref [%] (None when either is unknown)."""
+    energy_restitution_error: float | None = None
+    """Energy restitution of the first impact, emulation - reference [-]."""
 
 
 class DampedResponse(msgspec.Struct, frozen=True):
