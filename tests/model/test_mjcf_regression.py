@@ -4,6 +4,8 @@ The MjSpec builder replaced an f-string MJCF builder; every array of the compile
 equal to 1e-9 for seven configurations (the equivalence test that ran before the old builder
 was deleted). These literals, taken from the old builder with the default Config, keep the
 models from drifting silently: a change here must be a deliberate change of the model.
+(dof_damping: the table's damper is surface.damping_Ns_m = 216 N s/m for every payload, no
+longer set from the virtual mass: 216 + 0.9 of limb damping for ASTRO, 216 for the probe.)
 """
 
 from __future__ import annotations
@@ -37,21 +39,21 @@ FINGERPRINT = {  # sums over the whole model: testbed, reference (with the extra
     "astro": (
         {"body_mass": 36.345, "body_inertia": 0.7563918867750001, "body_pos": 4.011312701892219,
          "body_ipos": 1.54915, "geom_size": 9.58285, "geom_friction": 34.3887,
-         "jnt_stiffness": 20132.0, "dof_damping": 217.1960933535324,
+         "jnt_stiffness": 20132.0, "dof_damping": 216.9,
          "jnt_range": 43.77285764001778, "dof_armature": 6.7},
         {"body_mass": 6.12, "body_inertia": 0.17595828, "body_pos": 3.6030127018922196,
          "body_ipos": 0.86, "geom_size": 8.226, "geom_friction": 25.3428,
-         "jnt_stiffness": 20132.0, "dof_damping": 217.1960933535324, "jnt_range": 0.0,
+         "jnt_stiffness": 20132.0, "dof_damping": 216.9, "jnt_range": 0.0,
          "dof_armature": 0.0},
     ),
     "probe": (
         {"body_mass": 33.725, "body_inertia": 0.7230402734416668, "body_pos": 2.0583,
          "body_ipos": 0.8258166666666666, "geom_size": 8.47185, "geom_friction": 13.2714,
-         "jnt_stiffness": 20000.0, "dof_damping": 195.95917942265427,
+         "jnt_stiffness": 20000.0, "dof_damping": 216.0,
          "jnt_range": 43.77285764001778, "dof_armature": 6.7},
         {"body_mass": 3.5, "body_inertia": 0.14260666666666666, "body_pos": 1.65,
          "body_ipos": 0.13666666666666666, "geom_size": 7.115, "geom_friction": 4.2255,
-         "jnt_stiffness": 20000.0, "dof_damping": 195.95917942265427, "jnt_range": 0.0,
+         "jnt_stiffness": 20000.0, "dof_damping": 216.0, "jnt_range": 0.0,
          "dof_armature": 0.0},
     ),
 }  # fmt: skip
