@@ -34,12 +34,22 @@ def _impact_reasons(world: str, m: WorldMetrics) -> list[str]:
         out.append(f"{world}: still in contact at the end, the rebound is not measured")
     if m.restitution is None or not math.isfinite(m.restitution):
         out.append(f"{world}: restitution does not apply (no approach toward the surface)")
+    elif m.beyond_normal is not None and not m.beyond_normal.normal_applies:
+        out.append(
+            f"{world}: the normal CoM restitution does not apply (off-centre impact: the "
+            "body leaves spinning); see its energy restitution"
+        )
     return out
 
 
 def _response_reasons(response: PulseResponse) -> list[str]:
     if response.emulation.damping_ratio is None:
         return [f"free response along {response.axis}: no damping ratio could be fitted"]
+    if not response.resolved:
+        return [
+            f"free response along {response.axis}: unresolved, the {response.window_s:.3g} s "
+            f"window cannot resolve the poles (needs >= {response.window_needed_s:.3g} s)"
+        ]
     return []
 
 
