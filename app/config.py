@@ -160,6 +160,10 @@ class IKConfig(_Model):
     make up for the loop's delay [s]. None: the delay nothing else compensates, i.e.
     sensor.delay_s + controller.command_latency_s (at most 10 ms) with
     controller.delay_compensation off, 0 with a delay compensator on (it owns the delay)."""
+    servo_feedforward: bool = False
+    """Command the inverse of the joint servo's model (arm.servo) on the virtual body's
+    acceleration, so the arm follows fast virtual motion (light virtual masses) without the
+    servo's lag (app.control.tracking.ServoInverse)."""
     limit_margin_deg: Annotated[float, Field(ge=0.0, le=30.0)] = 5.0
     """Joint-limit zone where velocity toward the limit is scaled down [deg]."""
 

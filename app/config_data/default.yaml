@@ -31,6 +31,7 @@ arm:                          # Mitsubishi PA10-7C, standard DH, theta offsets 0
     damping: 0.02             # damped least squares lambda
     position_gain_1_s: 20.0   # pulls the measured tip onto the virtual pose [1/s]
     velocity_lead_s: null     # feed-forward lead [s]; null: the loop delay no compensator handles
+    servo_feedforward: false  # command the servo model's inverse (light virtual masses)
     limit_margin_deg: 5.0     # slow-down zone before each joint limit [deg]
 
 sensor:                       # ATI Gamma SI-32-2.5 (all values: check)

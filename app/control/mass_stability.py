@@ -18,7 +18,8 @@ circle, with the residual :math:`Q` of the compensation scheme:
   velocity-estimate lag :math:`F_e`) against the one the sensor saw.
 
 :math:`P` is the arm's tracking of the virtual body (:mod:`app.control.tracking`): the
-command :math:`u = v_v^+ + t_{lead} a_v + k (x_v^+ - x_{arm})` goes out ``L`` cycles late
+command :math:`u = v_v^+ + t_{lead} a_v (+ w) + k (x_v^+ - x_{arm})` (``w`` the optional
+servo inverse, :class:`app.control.tracking.ServoInverse`) goes out ``L`` cycles late
 (``controller.command_latency_s``) to the joint servo
 :math:`H(s) = (2\zeta\omega_n s + \omega_n^2)/(s^2 + 2\zeta\omega_n s + \omega_n^2)`
 (``arm.servo``, :func:`app.model.servo.servo_natural_frequency`) in series with an optional
@@ -81,6 +82,8 @@ class LoopModel:
     """Feed-forward lead on the virtual acceleration [s]."""
     servo_lag_s: float = 0.0
     """Extra first-order velocity lag of the servo [s] (0: none)."""
+    servo_feedforward: bool = False
+    """The command carries the servo model's inverse (app.control.tracking.ServoInverse)."""
     scheme: Scheme = "measured"
     accel_window_cycles: int = 1
     """w: the measured acceleration's difference window [cycles]."""
@@ -105,6 +108,7 @@ class LoopModel:
             k_track_1_s=cfg.arm.ik.position_gain_1_s,
             lead_s=Tracker.lead_of(cfg),
             servo_lag_s=float(getattr(cfg.arm.servo, "velocity_time_constant_s", 0.0) or 0.0),
+            servo_feedforward=cfg.arm.ik.servo_feedforward,
             scheme="measured" if comp.inertial else "none",
             accel_window_cycles=comp.accel_window_cycles,
             velocity_estimate_lag_s=velocity_estimate_lag_s,
@@ -164,8 +168,14 @@ def arm_response(model: LoopModel) -> tuple[Poly, Poly]:
     )
     # (1 + k Gx) (z-1)^2 = (z-1) [ (z-1) dvl + k nx ] / dvl
     loop = np.polyadd(np.polymul(zm1, dvl), k * nx)
-    num = np.polymul(nv, cmd)  # u = cmd dvl / ((z-1) loop); a = (z-1)/(z dt) nv/dvl u
     den = dt * np.polymul([1.0, 0.0], loop)
+    if model.servo_feedforward:  # + (z-1) / ((z-e) 2 zeta omega) a_v, times (z-1)^2
+        w, zeta = model.servo_omega_n_rad_s, model.servo_zeta
+        e = math.exp(-w / (2 * zeta) * dt)
+        ff = np.polymul(np.polymul(zm1, zm1), zm1) / (2 * zeta * w)
+        cmd = np.polyadd(np.polymul(cmd, [1.0, -e]), ff)
+        den = np.polymul(den, [1.0, -e])
+    num = np.polymul(nv, cmd)  # u = cmd dvl / ((z-1) loop); a = (z-1)/(z dt) nv/dvl u
     return num, den
 
 

@@ -4,8 +4,10 @@ The commanded tip twist is the virtual twist fed forward (plus a lead over the k
 delay) and a proportional pull onto the virtual pose, so tracking errors never accumulate
 into drift:
 
-.. math:: \nu_{cmd} = v_v + t_{lead}\,a_v
+.. math:: \nu_{cmd} = v_v + t_{lead}\,a_v + w
           + k \begin{bmatrix} p_v - p_B \\ \log(R_v R_B^T) \end{bmatrix}
+
+with ``w`` the optional servo inverse (:class:`ServoInverse`, ``arm.ik.servo_feedforward``).
 
 Differential IK (:class:`~app.control.ik.DifferentialIK`) turns it into joint velocities.
 """
@@ -22,6 +24,7 @@ from app.control.virtual_body import VirtualStep
 from app.maths import rotations as rot
 from app.maths.se3 import SE3
 from app.model.pa10 import ArmFrames
+from app.model.servo import servo_natural_frequency
 
 AUTO_LEAD_MAX_S = 0.010
 """Cap of the automatic feed-forward lead [s]. The lead acts on the virtual acceleration,
@@ -43,6 +46,38 @@ def tracking_twist_W(
     return virtual.twist_W + lead_s * virtual.accel_W + k_track_1_s * e
 
 
+class ServoInverse:
+    r"""Feed-forward that inverts the joint servo's model on the virtual acceleration.
+
+    The servo passes :math:`H(s) = (2\zeta\omega s + \omega^2)/(s^2 + 2\zeta\omega s +
+    \omega^2)` (``arm.servo``, :func:`app.model.servo.servo_natural_frequency`), so the
+    command :math:`u = H^{-1} v = v + w` with
+
+    .. math:: w = \frac{s}{2\zeta\omega s + \omega^2}\, a_v
+
+    makes the arm's velocity the virtual one. Realised without differentiating ``a_v``:
+    :math:`y = 2\zeta\omega w - a_v` obeys :math:`\dot y = -\frac{\omega}{2\zeta}(y + a_v)`,
+    stepped exactly over each cycle (``a_v`` held). Only the servo's model is inverted: its
+    deviations (payload-dependent joint inertia, the command latency) stay.
+    """
+
+    def __init__(self, dt: float, omega_n_rad_s: float, zeta: float) -> None:
+        """dt: control period [s]; omega_n_rad_s, zeta: the servo's model."""
+        self.gain = 1.0 / (2.0 * zeta * omega_n_rad_s)
+        self.decay = float(np.exp(-omega_n_rad_s / (2.0 * zeta) * dt))
+        self._y = np.zeros(6)
+
+    def reset(self) -> None:
+        self._y = np.zeros(6)
+
+    def step(self, accel_W: np.ndarray) -> np.ndarray:
+        """(6,) twist to add to the command [m/s, rad/s] for this cycle's virtual
+        acceleration [m/s^2, rad/s^2]."""
+        w = (self._y + accel_W) * self.gain
+        self._y = self.decay * self._y + (self.decay - 1.0) * accel_W
+        return w
+
+
 class Tracking(NamedTuple):
     """What the tracking stage decided this cycle."""
 
@@ -56,10 +91,17 @@ class Tracker:
     """Commanded twist and differential IK of the tip point B."""
 
     def __init__(
-        self, ik: DifferentialIK, T_F_B: SE3, dt: float, k_track_1_s: float, lead_s: float
+        self,
+        ik: DifferentialIK,
+        T_F_B: SE3,
+        dt: float,
+        k_track_1_s: float,
+        lead_s: float,
+        servo_inverse: ServoInverse | None = None,
     ) -> None:
         """T_F_B: the tracked point's frame on the flange. dt: control period [s]."""
         self.ik = ik
+        self.servo_inverse = servo_inverse
         self.p_F_B = T_F_B.p
         self.dt = dt
         self.k_track_1_s = k_track_1_s
@@ -71,7 +113,13 @@ class Tracker:
         """Gain and lead from ``arm.ik`` (lead None: the loop delay, capped, when no delay
         compensator runs; 0 with one, which owns the delay)."""
         ik = DifferentialIK.from_config(cfg.arm)
-        return cls(ik, T_F_B, cfg.loop.dt, cfg.arm.ik.position_gain_1_s, cls.lead_of(cfg))
+        inverse = (
+            ServoInverse(cfg.loop.dt, servo_natural_frequency(cfg), cfg.arm.servo.damping_ratio)
+            if cfg.arm.ik.servo_feedforward
+            else None
+        )
+        k = cfg.arm.ik.position_gain_1_s
+        return cls(ik, T_F_B, cfg.loop.dt, k, cls.lead_of(cfg), inverse)
 
     @staticmethod
     def lead_of(cfg: Config) -> float:
@@ -89,4 +137,6 @@ class Tracker:
         q: (7,) measured joint angles [rad]; frames: their FK pass.
         """
         twist = tracking_twist_W(virtual, T_W_B, self.k_track_1_s, self.lead_s)
+        if self.servo_inverse is not None:
+            twist = twist + self.servo_inverse.step(virtual.accel_W)
         return Tracking(twist, self.ik.solve(q, twist, self.p_F_B, self.dt, frames))

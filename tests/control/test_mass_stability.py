@@ -60,6 +60,7 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
         x, v, iu = s
         return np.array([v, kp * (iu - x) + kv * (u - v), u])
 
+    ff_gain, ff_decay, ff_y = 1.0 / (2 * z * w), np.exp(-w / (2 * z) * dt), 0.0
     arm = np.zeros(3)  # x, v, integral of u
     x_v, v_v, a_prev = 0.0, 0.0, 0.0
     cmds = deque([0.0] * L)
@@ -80,7 +81,11 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
         v_new = v_v + a_v * dt
         x_v += (v_v + v_new) * dt / 2
         v_v, a_prev = v_new, a_v
-        cmds.append(v_v + model.lead_s * a_v + model.k_track_1_s * (x_v - arm[0]))
+        ff = 0.0
+        if model.servo_feedforward:  # s / (2 zeta w s + w^2) a_v, by its own recursion
+            ff = (ff_y + a_v) * ff_gain
+            ff_y = ff_decay * ff_y + (ff_decay - 1.0) * a_v
+        cmds.append(v_v + model.lead_s * a_v + ff + model.k_track_1_s * (x_v - arm[0]))
         u = cmds.popleft()
         v_before = arm[1]
         for _ in range(sub):
@@ -102,12 +107,19 @@ def _grows(model: LoopModel, m_kg: float) -> bool:
     return bool(a[3 * n // 4 :].max() > a[n // 8 : n // 4].max())
 
 
-@pytest.mark.parametrize("scheme, window", [("none", 1), ("virtual", 1), ("measured", 5)], ids=str)
-def test_bound_matches_time_domain_simulation(scheme: str, window: int) -> None:
+@pytest.mark.parametrize(
+    "scheme, window, ff",
+    [("none", 1, False), ("virtual", 1, False), ("measured", 5, False), ("none", 1, True)],
+    ids=str,
+)
+def test_bound_matches_time_domain_simulation(scheme: str, window: int, ff: bool) -> None:
     """The loop simulated cycle by cycle settles 10 % above the bound and grows 10 % below
-    it, for each compensation scheme (astro_landing's delays, servo and tracking)."""
+    it, for each compensation scheme, with and without the servo inverse (astro_landing's
+    delays, servo and tracking)."""
     base = LoopModel.from_config(_cfg())
-    model = dataclasses.replace(base, scheme=scheme, accel_window_cycles=window)
+    model = dataclasses.replace(
+        base, scheme=scheme, accel_window_cycles=window, servo_feedforward=ff
+    )
     m_min = ratio_bound(residual(model)) * M_P
     assert m_min > 0.5
     assert not _grows(model, 1.1 * m_min)
