@@ -163,3 +163,25 @@ def test_cli_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["run", "astro_landing", "--no-log", "--set", "controller.m=[1,1,1,0.5,0.5,0.5]"])
     assert rc == 2
     assert "controller.m[0] = 1 kg is unstable: the loop needs m >" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_half_the_robot_mass_lands_within_5_percent() -> None:
+    """m = 0.5 x the robot's mass (inertial compensation from the measured acceleration, the
+    servo inverse, the preset's automatic lead, a table of fixed damping): astro_landing's
+    restitution is within 5 % of the reference world's body of mass m."""
+    from app.experiments.runner import run_experiment
+    from app.model.astro import payload_properties
+
+    m = 0.5 * payload_properties(_cfg().robot).mass_kg
+    cfg = _cfg(
+        f"controller.m=[{m},{m},{m},0.5,0.5,0.5]",
+        "controller.compensation.inertial=true",
+        "arm.ik.servo_feedforward=true",
+        "surface.damping_Ns_m=535",
+    )
+    s = run_experiment(cfg).summary
+    assert s.emulated_mass_kg == pytest.approx(m)
+    e, ref = s.emulation.restitution, s.reference.restitution
+    assert e is not None and ref is not None
+    assert abs(e - ref) / ref <= 0.05

@@ -156,6 +156,16 @@ def test_live_mass_reaches_the_passivity_damper(engine):
     assert engine.session.controller.virtual.inputs.pc.m == pytest.approx(m)
 
 
+def test_unstable_live_mass_is_refused_with_the_bound(engine):
+    """The console's mass slider below the stability bound: the command is refused with the
+    reason and the bound in kg; the mass in force stays."""
+    before = engine.session.controller.params.m.copy()
+    reply = engine.handle(Command("set_params", {"m": [0.8, 0.8, 0.8, 0.5, 0.5, 0.5]}))
+    assert not reply.ok
+    assert "controller.m[0] = 0.8 kg is unstable: the loop needs m >" in reply.message
+    np.testing.assert_array_equal(engine.session.controller.params.m, before)
+
+
 def test_missed_deadlines_count_per_run(engine):
     """The missed-deadline counter starts at zero with each run."""
     engine.missed_deadlines = 12
