@@ -11,6 +11,7 @@ from app.control.tracking import ServoInverse
 from app.control.wrench import inertial_wrench_W
 from app.model.pa10 import PA10Kinematics
 from app.model.servo import servo_natural_frequency
+from tests.control.servo_ode import servo_cycle
 
 DT = 1e-3
 
@@ -42,23 +43,11 @@ def test_inertial_wrench_is_the_one_of_the_sample_instant(delay: int, window: in
     assert not np.any(out[0])
 
 
-def _servo_velocity(u: np.ndarray, omega: float, zeta: float, sub: int = 20) -> np.ndarray:
-    """Joint velocity of the PI servo J q'' = kp (int u - q) + kv (u - q') (J = 1) for u
-    held over each cycle (RK4 substeps)."""
-    kp, kv, h = omega**2, 2 * zeta * omega, DT / sub
-    s = np.zeros(3)
-
-    def f(s: np.ndarray, uk: float) -> np.ndarray:
-        return np.array([s[1], kp * (s[2] - s[0]) + kv * (uk - s[1]), uk])
-
-    out = []
+def _servo_velocity(u: np.ndarray, omega: float, zeta: float) -> np.ndarray:
+    """The servo's velocity at the end of each cycle for u held over it."""
+    s, out = np.zeros(3), []
     for uk in u:
-        for _ in range(sub):
-            k1 = f(s, uk)
-            k2 = f(s + h / 2 * k1, uk)
-            k3 = f(s + h / 2 * k2, uk)
-            k4 = f(s + h * k3, uk)
-            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        s = servo_cycle(s, float(uk), omega, zeta, DT)
         out.append(s[1])
     return np.array(out)
 

@@ -14,6 +14,7 @@ from app.control.admittance import AdmittanceParams
 from app.control.emulation import EmulationController
 from app.control.mass_stability import LoopModel, mass_bound, ratio_bound, residual
 from app.errors import ConfigError, ControllerError
+from tests.control.servo_ode import servo_cycle
 
 M_P = 4.62  # [kg] the payload of the loop simulations
 
@@ -52,14 +53,7 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
     substeps per cycle, the command and the sensor through FIFOs (independent of the
     z-domain algebra under test)."""
     dt, w, z = model.dt, model.servo_omega_n_rad_s, model.servo_zeta
-    kp, kv, sub = w * w, 2 * z * w, 20
-    h = dt / sub
     D, L, win = model.sensor_delay_cycles, model.command_latency_cycles, model.accel_window_cycles
-
-    def f(s: np.ndarray, u: float) -> np.ndarray:
-        x, v, iu = s
-        return np.array([v, kp * (iu - x) + kv * (u - v), u])
-
     ff_gain, ff_decay, ff_y = 1.0 / (2 * z * w), np.exp(-w / (2 * z) * dt), 0.0
     arm = np.zeros(3)  # x, v, integral of u
     x_v, v_v, a_prev = 0.0, 0.0, 0.0
@@ -88,12 +82,7 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
         cmds.append(v_v + model.lead_s * a_v + ff + model.k_track_1_s * (x_v - arm[0]))
         u = cmds.popleft()
         v_before = arm[1]
-        for _ in range(sub):
-            k1 = f(arm, u)
-            k2 = f(arm + h / 2 * k1, u)
-            k3 = f(arm + h / 2 * k2, u)
-            k4 = f(arm + h * k3, u)
-            arm = arm + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        arm = servo_cycle(arm, u, w, z, dt)
         v_arm.append(arm[1])
         a_arm.append((arm[1] - v_before) / dt)
         out.append(abs(a_v))
