@@ -248,13 +248,17 @@ class MassBound:
         if m_kg > self.mass_kg:
             return None
         mdl = self.model
+        how = {
+            "none": "without inertial compensation",
+            "virtual": "with the virtual body's acceleration added back",
+            "measured": "with the measured acceleration added back",
+        }[mdl.scheme]
         return (
             f"controller.m[{axis}] = {m_kg:g} kg is unstable: the loop needs m > "
             f"{self.mass_kg:.3g} kg ({self.ratio:.3g} x the payload's {self.payload_mass_kg:.3g}"
-            f" kg) with inertial compensation '{mdl.scheme}', {mdl.sensor_delay_cycles} + "
-            f"{mdl.command_latency_cycles} cycles of sensor delay + command latency and a "
-            f"{mdl.servo_omega_n_rad_s / (2 * math.pi):.3g} Hz servo "
-            "(app.control.mass_stability)"
+            f" kg) {how}, with {mdl.sensor_delay_cycles} + {mdl.command_latency_cycles} "
+            f"cycles of sensor delay + command latency and the servo's natural frequency "
+            f"{mdl.servo_omega_n_rad_s:.3g} rad/s (app.control.mass_stability)"
         )
 
 
