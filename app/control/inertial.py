@@ -22,7 +22,7 @@ Why this one and not the others:
   acceleration the sensor saw: the arm follows it through the command latency and the servo
   lag, and the sample is ``D`` older still. The mismatch :math:`m_p(a_v(t-1) -
   a_{arm}(t-D))` is fed back into eq. (1) with gain :math:`m_p/m`, which diverges below a
-  mass of the order of ``m_p`` (:mod:`app.control.mass_stability`: 5.0 kg on astro_landing;
+  mass of the order of ``m_p`` (:mod:`app.control.mass_stability`: 4.7 kg on astro_landing;
   the old runs diverged at 4 kg and held at 6 kg);
 - the delayed wrench itself (extrapolating ``-m_p a`` from it) puts a lead on the same loop
   (:mod:`app.control.delay_compensation`);
@@ -34,10 +34,12 @@ With the measured acceleration at the sample's instant the inertial force cancel
 the measurement: what stays in the loop is the estimate's error, not the servo lag or the
 loop delay, and the bound on m drops far below the robot's mass
 (:func:`app.control.mass_stability.mass_bound`; ``arm.servo`` and the encoders' latency
-enter there). Its price is noise: differencing the measured joint velocities amplifies
-their noise by ``sqrt(2)/dt``; ``window_cycles`` differences over several cycles (the
-estimate is then centred ``(w-1)/2`` cycles earlier and the pairing moves by as much, so
-the alignment holds while ``w <= 2 D + 1``).
+enter there; with ``arm.ik.servo_feedforward`` the arm passes high frequencies
+unattenuated, and a velocity estimate 1 ms late already raises the bound to 3.3 kg). Its
+price is noise: differencing the measured joint velocities amplifies their noise by
+``sqrt(2)/dt``; ``window_cycles`` differences over several cycles (the estimate is then
+centred ``(w-1)/2`` cycles earlier and the pairing moves by as much, so the alignment holds
+while ``w <= 2 D + 1``).
 
 Simplifications (as :func:`~app.control.wrench.inertial_wrench_W`): the payload is a rigid
 point mass at its CoM; the limbs' own motion relative to the base is physical (it is part
