@@ -181,6 +181,10 @@ class IKConfig(_Model):
     v + lead * dv/dt of the virtual body, to make up for the loop's delay [s]. None:
     sensor.delay_s + controller.command_latency_s (at most 10 ms). Other modes have no lead
     (a value > 0 with them is refused)."""
+    servo_feedforward: bool = False
+    """Command the inverse of the joint servo's model (arm.servo) on the virtual body's
+    acceleration, so the arm follows fast virtual motion (light virtual masses) without the
+    servo's lag (app.control.tracking.ServoInverse)."""
     limit_margin_deg: Annotated[float, Field(ge=0.0, le=30.0)] = 5.0
     """Joint-limit zone where velocity toward the limit is scaled down [deg]."""
 

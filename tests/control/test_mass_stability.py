@@ -14,6 +14,7 @@ from app.control.admittance import AdmittanceParams
 from app.control.emulation import EmulationController
 from app.control.mass_stability import LoopModel, mass_bound, ratio_bound, residual
 from app.errors import ConfigError, ControllerError
+from tests.control.servo_ode import servo_cycle
 
 M_P = 4.62  # [kg] the payload of the loop simulations
 
@@ -52,14 +53,8 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
     substeps per cycle, the command and the sensor through FIFOs (independent of the
     z-domain algebra under test)."""
     dt, w, z = model.dt, model.servo_omega_n_rad_s, model.servo_zeta
-    kp, kv, sub = w * w, 2 * z * w, 20
-    h = dt / sub
     D, L, win = model.sensor_delay_cycles, model.command_latency_cycles, model.accel_window_cycles
-
-    def f(s: np.ndarray, u: float) -> np.ndarray:
-        x, v, iu = s
-        return np.array([v, kp * (iu - x) + kv * (u - v), u])
-
+    ff_gain, ff_decay, ff_y = 1.0 / (2 * z * w), np.exp(-w / (2 * z) * dt), 0.0
     arm = np.zeros(3)  # x, v, integral of u
     x_v, v_v, a_prev = 0.0, 0.0, 0.0
     cmds = deque([0.0] * L)
@@ -80,15 +75,14 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
         v_new = v_v + a_v * dt
         x_v += (v_v + v_new) * dt / 2
         v_v, a_prev = v_new, a_v
-        cmds.append(v_v + model.lead_s * a_v + model.k_track_1_s * (x_v - arm[0]))
+        ff = 0.0
+        if model.servo_feedforward:  # s / (2 zeta w s + w^2) a_v, by its own recursion
+            ff = (ff_y + a_v) * ff_gain
+            ff_y = ff_decay * ff_y + (ff_decay - 1.0) * a_v
+        cmds.append(v_v + model.lead_s * a_v + ff + model.k_track_1_s * (x_v - arm[0]))
         u = cmds.popleft()
         v_before = arm[1]
-        for _ in range(sub):
-            k1 = f(arm, u)
-            k2 = f(arm + h / 2 * k1, u)
-            k3 = f(arm + h / 2 * k2, u)
-            k4 = f(arm + h * k3, u)
-            arm = arm + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        arm = servo_cycle(arm, u, w, z, dt)
         v_arm.append(arm[1])
         a_arm.append((arm[1] - v_before) / dt)
         out.append(abs(a_v))
@@ -102,12 +96,19 @@ def _grows(model: LoopModel, m_kg: float) -> bool:
     return bool(a[3 * n // 4 :].max() > a[n // 8 : n // 4].max())
 
 
-@pytest.mark.parametrize("scheme, window", [("none", 1), ("virtual", 1), ("measured", 5)], ids=str)
-def test_bound_matches_time_domain_simulation(scheme: str, window: int) -> None:
+@pytest.mark.parametrize(
+    "scheme, window, ff",
+    [("none", 1, False), ("virtual", 1, False), ("measured", 5, False), ("none", 1, True)],
+    ids=str,
+)
+def test_bound_matches_time_domain_simulation(scheme: str, window: int, ff: bool) -> None:
     """The loop simulated cycle by cycle settles 10 % above the bound and grows 10 % below
-    it, for each compensation scheme (astro_landing's delays, servo and tracking)."""
+    it, for each compensation scheme, with and without the servo inverse (astro_landing's
+    delays, servo and tracking)."""
     base = LoopModel.from_config(_cfg())
-    model = dataclasses.replace(base, scheme=scheme, accel_window_cycles=window)
+    model = dataclasses.replace(
+        base, scheme=scheme, accel_window_cycles=window, servo_feedforward=ff
+    )
     m_min = ratio_bound(residual(model)) * M_P
     assert m_min > 0.5
     assert not _grows(model, 1.1 * m_min)
@@ -151,3 +152,25 @@ def test_cli_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["run", "astro_landing", "--no-log", "--set", "controller.m=[1,1,1,0.5,0.5,0.5]"])
     assert rc == 2
     assert "controller.m[0] = 1 kg is unstable: the loop needs m >" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_half_the_robot_mass_lands_within_5_percent() -> None:
+    """m = 0.5 x the robot's mass (inertial compensation from the measured acceleration, the
+    servo inverse, the preset's automatic lead, a table of fixed damping): astro_landing's
+    restitution is within 5 % of the reference world's body of mass m."""
+    from app.experiments.runner import run_experiment
+    from app.model.astro import payload_properties
+
+    m = 0.5 * payload_properties(_cfg().robot).mass_kg
+    cfg = _cfg(
+        f"controller.m=[{m},{m},{m},0.5,0.5,0.5]",
+        "controller.compensation.inertial=true",
+        "arm.ik.servo_feedforward=true",
+        "surface.damping_Ns_m=535",
+    )
+    s = run_experiment(cfg).summary
+    assert s.emulated_mass_kg == pytest.approx(m)
+    e, ref = s.emulation.restitution, s.reference.restitution
+    assert e is not None and ref is not None
+    assert abs(e - ref) / ref <= 0.05
