@@ -3,7 +3,8 @@
 Prints, for the process recorder (shared ring + child process)
 - µs per write_cycle call (loop side) in a burst, against a bare SimpleQueue.put baseline;
 - the writer's throughput [cycles/s] and its ratio to a 1 kHz loop, with and without
-  truth + reference, and with /tf decimated; file size per cycle;
+  truth + reference, and with /tf decimated; file size per cycle (= kB/s at 1 kHz) and
+  the recorder process's CPU time per cycle (ProcessRecorder.cpu_s);
 - in a paced 1 kHz loop: write_cycle p50 / p99 / max and the loop's wake-up lateness past
   each deadline (p99 / p99.9 / max) with no recorder and with the process recorder.
 
@@ -97,18 +98,21 @@ def _warm(rec: ProcessRecorder, r: CycleRecord) -> None:
 
 def throughput(
     cls: type, recs: list[CycleRecord], path: Path, **kw: object
-) -> tuple[float, float, float]:
-    """(µs per write_cycle in a burst, writer cycles/s, bytes per cycle)."""
+) -> tuple[float, float, float, float]:
+    """(µs per write_cycle in a burst, writer cycles/s, bytes per cycle, recorder-process
+    CPU µs per cycle)."""
     with cls(path, to_yaml(Config()), **kw) as rec:
         _warm(rec, recs[0])
+        cpu0 = rec.cpu_s
         t0 = time.perf_counter()
         for r in recs[1:]:
             rec.write_cycle(r)
         t1 = time.perf_counter()
         assert rec.flush_wait(timeout=600)
         t2 = time.perf_counter()
+        cpu = rec.cpu_s - cpu0
     n = len(recs) - 1
-    return (t1 - t0) / n * 1e6, n / (t2 - t0), path.stat().st_size / len(recs)
+    return (t1 - t0) / n * 1e6, n / (t2 - t0), path.stat().st_size / len(recs), cpu / n * 1e6
 
 
 class _NoRecorder:
@@ -309,10 +313,11 @@ def main() -> None:
                 ("truth+reference, /tf every 10th", full, {"decimate": {"/tf": 10}}),
                 ("no truth (hardware-like)", bare, {}),
             ):
-                us, cps, bpc = throughput(cls, recs, d / "t.mcap", **kw)
+                us, cps, bpc, cpu = throughput(cls, recs, d / "t.mcap", **kw)
                 print(
                     f"{name:7s} {label:32s} write_cycle {us:6.2f} µs ({us / base:5.1f}x put)  "
-                    f"writer {cps:6.0f} cycles/s ({cps / 1000:4.1f}x 1 kHz)  {bpc:5.0f} B/cycle"
+                    f"writer {cps:6.0f} cycles/s ({cps / 1000:4.1f}x 1 kHz)  {bpc:5.0f} B/cycle "
+                    f"= {bpc:5.0f} kB/s at 1 kHz, recorder CPU {cpu:6.1f} µs/cycle"
                 )
         m = min(args.paced_cycles, n)
         print(

@@ -1,4 +1,4 @@
-"""Session log: MCAP with JSON messages and JSON schemas (Foxglove well-known where one fits).
+"""Session log: MCAP with protobuf messages (Foxglove well-known schemas where one fits).
 
 - :class:`ProcessRecorder` (process_writer.py): the one recorder (engine, runs, tests,
   benchmarks); the loop copies each cycle into a shared-memory ring (ring.py), a child
@@ -6,19 +6,24 @@
 - :class:`SessionLog` / :func:`read_log` (reader.py): config, events, parameters, per-topic
   arrays and :meth:`SessionLog.cycles` (the CycleRecord fields as arrays).
 - :func:`export_csv` (export.py): one CSV per topic, column names with units.
-- Topics and schemas: channels.py; message layout: messages.py.
+- Topics: channels.py; schemas: proto.py; message layout: messages.py (wire.py writes
+  the protobuf bytes); decoding of every log version: decode.py.
+- :class:`LiveSpec` (live.py): also stream the log's messages to the Foxglove app
+  (foxglove-sdk WebSocket server in the recorder process).
 """
 
 from __future__ import annotations
 
 from app.recording.cycles import BodySeries, CycleSeries
 from app.recording.export import export_csv
+from app.recording.live import LiveSpec
 from app.recording.process_writer import ProcessRecorder
 from app.recording.reader import SessionLog, read_log
 
 __all__ = [
     "BodySeries",
     "CycleSeries",
+    "LiveSpec",
     "ProcessRecorder",
     "SessionLog",
     "export_csv",

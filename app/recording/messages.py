@@ -172,40 +172,44 @@ def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
 _RX_PI = (0.0, 1.0, 0.0, 0.0)
 
 
-@cache
-def _joint_layout(names: tuple[str, ...], fields: tuple[str, ...]) -> struct.Struct:
-    """One struct for the joints of a JointStates message: each joint's entry (tag,
-    length, name) is constant, then a tag and a double per field."""
-    fmt = "<"
-    for n in names:
-        name = wire.string(_J["name"], n)
-        fmt += f"{len(wire.tag(_JS, wire.LEN)) + 1 + len(name)}s" + "Bd" * len(fields)
-        if len(name) + 9 * len(fields) > 127:  # pragma: no cover - one-byte lengths only
-            raise RecordingError(f"joint name too long for the log: {n!r}")
-    return struct.Struct(fmt)
+class _JointsTemplate:
+    """The bytes of the repeated ``joints`` of a JointStates with fixed names and fields:
+    everything but the doubles is constant, so one scatter of the values fills it."""
+
+    def __init__(self, names: tuple[str, ...], fields: tuple[str, ...]) -> None:
+        parts, slots, pos = [], [], 0
+        for n in names:
+            name = wire.string(_J["name"], n)
+            size = len(name) + 9 * len(fields)
+            head = wire.tag(_JS, wire.LEN) + wire.varint(size) + name
+            parts.append(head)
+            pos += len(head)
+            for f in fields:
+                parts.append(wire.tag(_J[f], wire.I64) + bytes(8))
+                slots.append(pos + 1)
+                pos += 9
+        self.n_fields = len(fields)
+        self.buf = np.frombuffer(bytearray(b"".join(parts)), dtype=np.uint8)
+        self.idx = (np.asarray(slots)[:, None] + np.arange(8)).ravel()
+        """Byte positions of the doubles, joint-major (joint 0 fields, joint 1 fields...)."""
+
+    def fill(self, values: list[Any]) -> bytes:
+        v = values[0] if self.n_fields == 1 else np.stack(values, axis=1)
+        self.buf[self.idx] = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).ravel()
+        return self.buf.tobytes()
 
 
 @cache
-def _joint_heads(names: tuple[str, ...], fields: tuple[str, ...]) -> tuple[bytes, ...]:
-    heads = []
-    for n in names:
-        name = wire.string(_J["name"], n)
-        heads.append(wire.tag(_JS, wire.LEN) + bytes((len(name) + 9 * len(fields),)) + name)
-    return tuple(heads)
+def _joints_template(names: tuple[str, ...], fields: tuple[str, ...]) -> _JointsTemplate:
+    return _JointsTemplate(names, fields)
 
 
 def joints_field(names: tuple[str, ...], fields: tuple[str, ...], values: list[Any]) -> bytes:
     """The repeated ``joints`` of foxglove.JointStates: joint i has ``fields`` (e.g.
-    ('position', 'velocity')) with values[k][i] for field k."""
-    heads = _joint_heads(names, fields)
-    tags = [_J[f] << 3 | wire.I64 for f in fields]
-    args: list[Any] = []
-    for i, head in enumerate(heads):
-        args.append(head)
-        for k, tg in enumerate(tags):
-            args.append(tg)
-            args.append(values[k][i])
-    return _joint_layout(names, fields).pack(*args)
+    ('position', 'velocity')) with values[k][i] for field k (one per name)."""
+    if any(np.size(v) != len(names) for v in values):
+        raise RecordingError(f"joint states: {len(names)} names, values of other lengths")
+    return _joints_template(names, fields).fill(values)
 
 
 _ARM = tuple(ch.ARM_JOINTS)

@@ -1,5 +1,5 @@
 r"""The process recorder: the control loop copies each cycle into shared memory, a child
-process converts and writes MCAP, so JSON encoding never holds the loop's GIL.
+process converts and writes MCAP, so message encoding never holds the loop's GIL.
 
 The only recorder of mgemu (engine, headless runs, tests, benchmarks). Per ``write_cycle``
 the loop flattens the record into one float64 entry of a :class:`~app.recording.ring.Ring`

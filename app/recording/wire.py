@@ -13,6 +13,7 @@ descriptors (app.recording.proto), never typed twice.
 from __future__ import annotations
 
 import struct
+from functools import lru_cache
 
 import numpy as np
 
@@ -34,6 +35,7 @@ def varint(n: int) -> bytes:
     return bytes(out)
 
 
+@lru_cache(maxsize=1024)
 def tag(field: int, wire_type: int) -> bytes:
     """The key of a field."""
     return varint(field << 3 | wire_type)
@@ -44,9 +46,15 @@ def length_delimited(field: int, payload: bytes) -> bytes:
     return tag(field, LEN) + varint(len(payload)) + payload
 
 
+@lru_cache(maxsize=4096)
 def string(field: int, s: str) -> bytes:
-    """A string field (UTF-8)."""
+    """A string field (UTF-8); cached: the log's strings repeat (names, states)."""
     return length_delimited(field, s.encode("utf-8"))
+
+
+@lru_cache(maxsize=1024)
+def _len_prefix(field: int, n_bytes: int) -> bytes:
+    return tag(field, LEN) + varint(n_bytes)
 
 
 def double(field: int, x: float) -> bytes:
@@ -66,10 +74,10 @@ def enum(field: int, n: int) -> bytes:
 
 def packed_doubles(field: int, a: np.ndarray) -> bytes:
     """A packed ``repeated double`` field of the flattened array (b'' when empty)."""
-    data = np.ascontiguousarray(a, dtype=_F64).tobytes()
+    data = (a if type(a) is np.ndarray and a.dtype == _F64 else np.asarray(a, _F64)).tobytes()
     if not data:
         return b""
-    return tag(field, LEN) + varint(len(data)) + data
+    return _len_prefix(field, len(data)) + data
 
 
 def packed_bools(field: int, flags: list[bool]) -> bytes:
