@@ -118,27 +118,17 @@ def _frames(parent: str, child: str) -> bytes:
     return wire.string(_FT["parent_frame_id"], parent) + wire.string(_FT["child_frame_id"], child)
 
 
+_K_T, _K_R = _FT["translation"] << 3 | wire.LEN, _FT["rotation"] << 3 | wire.LEN
+_K_X, _K_Y, _K_Z = (_V3[a] << 3 | wire.I64 for a in "xyz")
+_K_QX, _K_QY, _K_QZ, _K_QW = (_Q[a] << 3 | wire.I64 for a in "xyzw")
+
+
 def _pose(p: Any, q_wxyz: Any) -> bytes:
+    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform."""
     return _POSE.pack(
-        _FT["translation"] << 3 | wire.LEN,
-        27,
-        _V3["x"] << 3 | 1,
-        p[0],
-        _V3["y"] << 3 | 1,
-        p[1],
-        _V3["z"] << 3 | 1,
-        p[2],
-        _FT["rotation"] << 3 | wire.LEN,
-        36,
-        _Q["x"] << 3 | 1,
-        q_wxyz[1],
-        _Q["y"] << 3 | 1,
-        q_wxyz[2],
-        _Q["z"] << 3 | 1,
-        q_wxyz[3],
-        _Q["w"] << 3 | 1,
-        q_wxyz[0],
-    )
+        _K_T, 27, _K_X, p[0], _K_Y, p[1], _K_Z, p[2],
+        _K_R, 36, _K_QX, q_wxyz[1], _K_QY, q_wxyz[2], _K_QZ, q_wxyz[3], _K_QW, q_wxyz[0],
+    )  # fmt: skip
 
 
 def _tf(ts: bytes, parent: str, child: str, p: Any, q_wxyz: Any) -> bytes:

@@ -24,13 +24,14 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from app import __version__
 from app.config import Config, validate
 from app.errors import RecordingError
 from app.recording import channels as ch
 from app.recording import messages as msgs
+from app.recording.batch_writer import BatchWriter
 from app.recording.live import LiveSpec, LiveStream
 from app.types.telemetry import CycleRecord, Event
 
@@ -155,6 +156,7 @@ class LogSink:
         self.messages = 0
         """MCAP messages written."""
         self._channels: dict[str, int] = {}
+        self._topics: dict[int, str] = {}
         self._t0_s: float | None = None
         self._t0_utc_ns = 0
         self._n_cycles = 0
@@ -171,7 +173,7 @@ class LogSink:
         except OSError as exc:
             raise RecordingError(f"cannot create session log {spec.path}: {exc}") from exc
         comp = CompressionType[spec.compression]
-        self._mcap = Writer(self._file, chunk_size=CHUNK_SIZE, compression=comp)
+        self._mcap = BatchWriter(self._file, chunk_size=CHUNK_SIZE, compression=comp)
         self._mcap.start(profile="", library=f"mgemu {__version__}")
         self._mcap.add_metadata(ch.CONFIG_METADATA, {"yaml": spec.config_yaml})
         self._mcap.add_metadata(ch.SESSION_METADATA, spec.session)
@@ -231,8 +233,16 @@ class LogSink:
         skip = frozenset(t for t, n in self.spec.decimate.items() if i % n)
         ns = self._time_ns(rec.t_s)
         seq = i & 0xFFFFFFFF
-        for topic, msg in msgs.cycle_messages(rec, ns, self.spec.mount, skip):
-            self._emit(topic, ns, msg, seq)
+        batch = [
+            (self._channel(topic), msg)
+            for topic, msg in msgs.cycle_messages(rec, ns, self.spec.mount, skip)
+        ]
+        self._chunk_time(ns)
+        self._mcap.add_batch(batch, ns, seq)
+        self.messages += len(batch)
+        if self.live is not None:
+            for cid, msg in batch:
+                self.live.log(self._topics[cid], ns, msg)
         self.last_t_s = rec.t_s
 
     def _set_t0(self, t_first_s: float) -> None:
@@ -254,25 +264,33 @@ class LogSink:
 
     def _emit(self, topic: str, ns: int, msg: bytes, seq: int = 0) -> None:
         """One message; ``seq`` is the cycle index (mod 2**32) on per-cycle topics."""
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self._register(topic)
+        cid = self._channel(topic)
+        self._chunk_time(ns)
+        self._mcap.add_message(cid, log_time=ns, data=msg, publish_time=ns, sequence=seq)
+        self.messages += 1
+        if self.live is not None:
+            self.live.log(topic, ns, msg)
+
+    def _chunk_time(self, ns: int) -> None:
+        """Before a message at log time ``ns``: close the open chunk if it spans FLUSH_S."""
         first = self._chunk_first_ns
         if first is None:
             self._chunk_first_ns, self._chunk_wall_s = ns, time.monotonic()
         elif ns - first >= FLUSH_S * 1e9:
             self._close_chunk()
             self._chunk_first_ns, self._chunk_wall_s = ns, time.monotonic()
-        self._mcap.add_message(cid, log_time=ns, data=msg, publish_time=ns, sequence=seq)
-        self.messages += 1
-        if self.live is not None:
-            self.live.log(topic, ns, msg)
+
+    def _channel(self, topic: str) -> int:
+        """Channel id of ``topic`` (registered on first use)."""
+        cid = self._channels.get(topic)
+        return self._register(topic) if cid is None else cid
 
     def _register(self, topic: str) -> int:
         name = ch.TOPICS[topic]
         sid = self._mcap.register_schema(name, ch.SCHEMA_ENCODING, ch.schema_bytes(name))
         cid = self._mcap.register_channel(topic, ch.MESSAGE_ENCODING, sid)
         self._channels[topic] = cid
+        self._topics[cid] = topic
         if self.live is not None:
             self.live.channel(topic, name, ch.MESSAGE_ENCODING, ch.schema_bytes(name))
         self._mcap.add_metadata(

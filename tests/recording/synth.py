@@ -86,7 +86,10 @@ def _smooth_body(t: float, rng: np.random.Generator) -> BodyTruth:
 
 def smooth_cycles(n: int, seed: int = 7, reference_until: int = 150) -> list[CycleRecord]:
     """n cycles of smooth signals plus sensor-like noise, truth throughout, the reference
-    world for the first ``reference_until`` (the records of data/json_log_v1.mcap)."""
+    world for the first ``reference_until`` (the records of data/json_log_v1.mcap).
+
+    A frozen copy of benchmarks/bench_recording.make_cycles as it was when the fixture
+    was written: the fixture's values depend on it, the benchmark may change."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
