@@ -5,15 +5,18 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import struct
 import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from websockets.sync.client import connect
 
 from app.config import Config, to_yaml
+from app.errors import RecordingError
 from app.recording import ProcessRecorder
 from app.recording.live import LiveSpec
 from tests.recording import synth
@@ -84,3 +87,22 @@ def test_live_stream_advertises_channels_and_sends_decodable_messages(tmp_path: 
             assert got is not None, "no message arrived"
             assert got.t_s in written
             assert got.timestamp.seconds * 10**9 + got.timestamp.nanos == log_ns
+
+
+def test_live_port_out_of_range_is_refused(tmp_path: Path) -> None:
+    """A live port outside 0..65535 fails at construction, naming the range."""
+    with pytest.raises(RecordingError, match="0..65535"):
+        ProcessRecorder(tmp_path / "p.mcap", to_yaml(Config()), live=LiveSpec("127.0.0.1", 70000))
+
+
+def test_cpu_s_counts_the_recorder_process(tmp_path: Path) -> None:
+    """cpu_s is the recorder process's CPU time: finite, not decreasing while it writes,
+    NaN once the process is gone."""
+    rec = ProcessRecorder(tmp_path / "c.mcap", to_yaml(Config()))
+    first = rec.cpu_s
+    for r in synth.cycles(300, seed=2):
+        rec.write_cycle(r)
+    assert rec.flush_wait(WAIT_S)
+    assert first >= 0.0 and rec.cpu_s >= first
+    rec.close()
+    assert math.isnan(rec.cpu_s)
