@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -57,6 +57,23 @@ def protobuf_decoder(schema_name: str, schema_data: bytes) -> Decoder:
         return shape(msg) if shape is not None else msg
 
     return dec
+
+
+class ShippedSchema(NamedTuple):
+    """A schema record rebuilt from this version's schemas (name, encoding, data)."""
+
+    name: str
+    encoding: str
+    data: bytes
+
+
+def shipped_schema(name: str) -> ShippedSchema | None:
+    """This version's protobuf schema of ``name``, for a channel whose schema record is
+    lost (None if there is no such schema)."""
+    try:
+        return ShippedSchema(name, proto.ENCODING, proto.schema_data(name))
+    except RecordingError:
+        return None
 
 
 def decoder(message_encoding: str, schema: Any | None) -> Decoder:

@@ -27,7 +27,7 @@ from app.config import Config, validate
 from app.errors import RecordingError
 from app.recording import channels as ch
 from app.recording.cycles import CycleSeries, build_cycles
-from app.recording.decode import Decoder, decoder
+from app.recording.decode import Decoder, decoder, shipped_schema
 from app.recording.flatten import Columns
 from app.recording.scan import ScanResult, scan
 from app.types.telemetry import Event
@@ -203,7 +203,11 @@ def _decoder(cache: dict[int, Decoder], chan: Any, found: ScanResult) -> Decoder
     """The (cached) decoder of a channel, from its encoding and its schema record."""
     dec = cache.get(chan.id)
     if dec is None:
-        dec = cache[chan.id] = decoder(chan.message_encoding, found.schemas.get(chan.schema_id))
+        schema: Any = found.schemas.get(chan.schema_id)
+        if schema is None:  # its record was in a damaged chunk: the name is in metadata
+            meta = found.metadata.get(f"{ch.CHANNEL_METADATA_PREFIX}{chan.id}", {})
+            schema = shipped_schema(meta.get("schema_name", ""))
+        dec = cache[chan.id] = decoder(chan.message_encoding, schema)
     return dec
 
 

@@ -3,6 +3,7 @@ that are not logs are refused; a closed recorder refuses writes."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import time
 from pathlib import Path
@@ -180,6 +181,24 @@ def test_channels_survive_a_damaged_first_chunk(
     assert log.damaged and log.read_stats.orphan_messages == 0
     idx = _assert_subset(bad, many)
     assert idx[0] > 0 and idx[-1] == len(many) - 1
+
+
+def test_a_channel_without_its_schema_record_decodes_with_the_shipped_schema(
+    full_log: Path,
+) -> None:
+    """A channel whose schema record is lost (only its mgemu.channel.<id> metadata left)
+    decodes with this version's schema of that name, to the same message."""
+    from app.recording.reader import _decoder
+
+    log = read_log(full_log)
+    found = log.read_stats
+    chan = next(c for c in found.channels.values() if c.topic == "/controller/state")
+    with_schema = _decoder({}, chan, found)
+    lost = dataclasses.replace(found, schemas={})
+    without = _decoder({}, chan, lost)
+    with open(full_log, "rb") as f:
+        _, _, m = next(make_reader(f).iter_messages(topics=["/controller/state"]))
+    assert without(m.data) == with_schema(m.data)
 
 
 def test_recover_writes_a_valid_indexed_copy_of_a_cut_log(tmp_path: Path, full_log: Path) -> None:
