@@ -67,6 +67,14 @@ GRAVITY_PRESETS: dict[str, float] = {
     "eros": 6e-3,
     "zero": 0.0,
 }
+ESCAPE_VELOCITY_M_S: dict[str, float] = {
+    "itokawa": 0.17,
+    "ryugu": 0.37,
+    "bennu": 0.20,
+    "eros": 10.0,
+}
+"""Escape velocity from the surface of the asteroid presets [m/s] (FACTS.md); the other
+presets ('micro', 'zero', 'custom') are no body, and have none."""
 
 POSTURE_NAME = re.compile(r"[a-z][a-z0-9_]*")
 # Ranges are physical, wide enough for any lab, narrow enough that the models built from a
@@ -298,6 +306,34 @@ class LimbConfig(_Model):
     default posture_deg; ``crouch`` wide and low; ``reach`` legs stretched down; ``tuck``
     feet gathered under the body (assumptions: ASTRO's postures are not published)."""
     foot_radius_m: Annotated[float, Field(ge=0.001, le=0.1)] = 0.015
+    joint_limits_deg: Annotated[
+        list[Annotated[list[Deg180], Field(min_length=2, max_length=2)]],
+        Field(min_length=3, max_length=3),
+    ] = [[-60.0, 60.0], [-45.0, 110.0], [-10.0, 150.0]]
+    """[lower, upper] range of hip yaw, hip pitch, knee [deg] (assumption): the joints'
+    limits and the servos' target range."""
+    max_velocity_rad_s: Annotated[
+        list[Annotated[float, Field(gt=0.0, le=100.0)]], Field(min_length=3, max_length=3)
+    ] = [6.0, 6.0, 6.0]
+    """Largest joint speed of the limb servos per joint [rad/s] (assumption): plans whose
+    targets move faster are refused, previews check the predicted speeds."""
+    max_torque_Nm: Annotated[
+        list[Annotated[float, Field(gt=0.0, le=1e3)]], Field(min_length=3, max_length=3)
+    ] = [5.0, 5.0, 5.0]
+    """Torque limit of the limb servos per joint [N m] (assumption): the servo saturates
+    there."""
+
+    @model_validator(mode="after")
+    def _limits_hold_rest(self) -> LimbConfig:
+        for j, (lo, hi) in enumerate(self.joint_limits_deg):
+            if not lo < hi:
+                raise ValueError(f"joint_limits_deg[{j}]: lower {lo} must be < upper {hi}")
+            if not lo <= self.posture_deg[j] <= hi:
+                raise ValueError(
+                    f"posture_deg[{j}] = {self.posture_deg[j]} is outside "
+                    f"joint_limits_deg[{j}] = [{lo}, {hi}]"
+                )
+        return self
 
     @model_validator(mode="after")
     def _posture_names(self) -> LimbConfig:

@@ -67,6 +67,10 @@ robot:                        # ASTRO: mass and geometry are not published (assu
       reach: [0, 50, 35]                   # legs stretched down
       tuck: [0, 65, 80]                    # feet gathered under the body
     foot_radius_m: 0.015
+    # each joint a position servo of stiffness/damping above, holding posture_deg at rest
+    joint_limits_deg: [[-60, 60], [-45, 110], [-10, 150]]  # yaw, pitch, knee (assumption)
+    max_velocity_rad_s: [6.0, 6.0, 6.0]    # servo speed limit per joint (assumption)
+    max_torque_Nm: [5.0, 5.0, 5.0]         # servo torque limit per joint (assumption)
   probe_mass_kg: 2.0
   probe_radius_m: 0.03
 

@@ -89,6 +89,10 @@ class HardwareRig:
         """No actuator pushes the real robot: the caller adds test wrenches virtually."""
         return False
 
+    def set_limb_targets(self, q_rad: np.ndarray) -> bool:
+        """Not supported: mgemu does not drive the real robot's limbs."""
+        return False
+
     def health(self) -> DriverHealth:
         """Lost F/T records and the arm's acknowledgements, from the two drivers; F/T status
         faults since the previous call and the arm link's fault (issues 9, 15)."""

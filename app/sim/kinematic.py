@@ -140,6 +140,10 @@ class KinematicRig:
         self._wrench_ext_W = np.asarray(wrench_W, dtype=float).reshape(6).copy()
         return True
 
+    def set_limb_targets(self, q_rad: np.ndarray) -> bool:
+        """Not supported: the kinematic rig's payload is one rigid body (no limb servos)."""
+        return False
+
     def health(self) -> DriverHealth:
         return DriverHealth.healthy()
 

@@ -33,6 +33,8 @@ class RobotIds:
     limb_dofs: np.ndarray
     extra_body: int
     """Body id of the welded virtual mass, -1 if none."""
+    limb_servos: np.ndarray
+    """(n_limbs * 3,) actuator ids of the limb servos, in limb_qpos order (none: empty)."""
 
     @staticmethod
     def of(model: mujoco.MjModel, cfg: Config) -> RobotIds:
@@ -43,6 +45,10 @@ class RobotIds:
             for i in range(cfg.robot.limbs.count):
                 joints += [model.joint(f"limb{i + 1}_{n}").id for n in ("yaw", "pitch", "knee")]
         extra = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "virtual_mass")
+        servos = [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{model.joint(j).name}_servo")
+            for j in joints
+        ]
         return RobotIds(
             base_body=model.body("astro_base").id,
             foot_geoms=np.array(feet, dtype=int),
@@ -50,7 +56,29 @@ class RobotIds:
             limb_qpos=np.array([model.jnt_qposadr[j] for j in joints], dtype=int),
             limb_dofs=np.array([model.jnt_dofadr[j] for j in joints], dtype=int),
             extra_body=extra,
+            limb_servos=np.array([a for a in servos if a >= 0], dtype=int),
         )
+
+    def limb_controls(self, model: mujoco.MjModel, q_rad: np.ndarray) -> np.ndarray:
+        """Servo controls (offsets from the rest posture, clipped to the joint limits) that
+        hold the limb joints at targets q_rad (3 n_limbs,) [rad]."""
+        q = np.asarray(q_rad, dtype=float).reshape(len(self.limb_servos))
+        if not np.all(np.isfinite(q)):
+            raise EmulatorError(f"limb targets must be finite, got {q}")
+        a = self.limb_servos
+        u = q - model.actuator_biasprm[a, 0] / model.actuator_gainprm[a, 0]
+        return np.clip(u, model.actuator_ctrlrange[a, 0], model.actuator_ctrlrange[a, 1])
+
+
+def set_limb_targets(
+    model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds, q_rad: np.ndarray
+) -> bool:
+    """Limb servo targets q_rad (3 n_limbs,) [rad], held until changed; False when the
+    model has no limb servos (the probe)."""
+    if ids.limb_servos.size == 0:
+        return False
+    data.ctrl[ids.limb_servos] = ids.limb_controls(model, q_rad)
+    return True
 
 
 def foot_forces_W(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> np.ndarray:
@@ -154,6 +182,10 @@ class ReferenceWorld:
         self._wrench_ext_W = np.asarray(wrench_W, dtype=float).reshape(6).copy()
         if not self._wrench_ext_W.any():
             self.data.xfrc_applied[self.ids.base_body] = 0.0
+
+    def set_limb_targets(self, q_rad: np.ndarray) -> bool:
+        """Limb servo targets (3 n_limbs,) [rad], held until changed (False: the probe)."""
+        return set_limb_targets(self.model, self.data, self.ids, q_rad)
 
     def step(self, dt_s: float) -> float:
         """Advance by dt_s (a whole number of physics steps); return sim time [s]."""

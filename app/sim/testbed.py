@@ -24,7 +24,7 @@ from app.errors import ConfigError, ControllerError, EmulatorError
 from app.maths.se3 import SE3
 from app.model import mjcf
 from app.model.start_pose import default_start
-from app.sim.reference import RobotIds, apply_wrench_at_origin, read_body_truth
+from app.sim.reference import RobotIds, apply_wrench_at_origin, read_body_truth, set_limb_targets
 from app.sim.sensor_model import SensorModel
 from app.types.rig import ArmState, DriverHealth, RigTruth, WrenchSample
 
@@ -223,6 +223,11 @@ class SimRig:
             self.data.xfrc_applied[self._base] = 0.0
         return True
 
+    def set_limb_targets(self, q_rad: np.ndarray) -> bool:
+        """ASTRO's limb servo targets (3 n_limbs,) [rad], held until changed (False: the
+        probe has no limbs)."""
+        return set_limb_targets(self.model, self.data, self.ids, q_rad)
+
     def _apply_external(self) -> None:
         apply_wrench_at_origin(self.data, self._base, self._wrench_ext_W)
 
@@ -266,14 +271,16 @@ class SimRig:
             ) from exc
 
     def _settle_limbs(self) -> None:
-        """Limb joints at their static equilibrium under 1 g: q = q_ref - g(q) / k."""
+        """Limb joints at their servos' static equilibrium under 1 g: q = q_ref - g(q) / k
+        (targets q_ref at the rest posture, the servo stiffness k)."""
         m, d = self.model, self.data
-        dofs, qadr = self.ids.limb_dofs, self.ids.limb_qpos
+        dofs, qadr, servos = self.ids.limb_dofs, self.ids.limb_qpos, self.ids.limb_servos
         if dofs.size == 0:
             return
-        k = m.jnt_stiffness[m.dof_jntid[dofs]]
+        d.ctrl[servos] = 0.0
+        k = m.actuator_gainprm[servos, 0]
         stiff = k > 0
-        q_ref = m.qpos_spring[qadr]
+        q_ref = m.actuator_biasprm[servos, 0] / np.where(stiff, k, 1.0)
         for _ in range(30):
             mujoco.mj_forward(m, d)
             q_new = q_ref - d.qfrc_bias[dofs] / np.where(stiff, k, 1.0)

@@ -154,6 +154,17 @@ class Rig(Protocol):
         """
         ...
 
+    def set_limb_targets(self, q_rad: np.ndarray) -> bool:
+        """Command ASTRO's limb servos to joint targets (3 n_limbs,) [rad] (limb 1 yaw,
+        pitch, knee, limb 2, ...), held until changed; targets outside the joint limits
+        are clipped to them.
+
+        Returns False when the rig cannot (an optional capability): the hardware rigs
+        (mgemu does not drive the real robot's limbs), the kinematic rig and the probe have
+        no limb servos. A caller running a plan must refuse it then ("not supported").
+        """
+        ...
+
     def health(self) -> DriverHealth:
         """The drivers' link health for this cycle (the simulation's links cannot fail)."""
         ...

@@ -5,8 +5,9 @@ Testbed (:func:`testbed_model`): the PA10-7C from its standard DH parameters
 (:mod:`.arm`), the F/T sensor at the flange (:mod:`.sensor`), the payload, ASTRO or the
 probe, under the sensor (:mod:`.payload`), over a (tilted) table (:mod:`.table`), in 1 g.
 Reference world (:func:`reference_model`): the same payload on a free joint in the
-emulated gravity, same table. The console draws :func:`geometry_model`: the testbed's bodies,
-joints and geoms without servos or sensors.
+emulated gravity, same table. Both drive ASTRO's 18 limb joints with position servos
+(:func:`.payload.add_limb_servos`; control 0 holds the rest posture). The console draws
+:func:`geometry_model`: the testbed's bodies, joints and geoms without servos or sensors.
 
 Integrators (measured): testbed ``implicitfast`` (stiff servos and limb damping, ~10 us per
 step); reference ``RK4`` (~30 us per step), which keeps the free robot's linear and angular
@@ -92,6 +93,7 @@ def testbed_spec(cfg: Config, servos: bool = True) -> mujoco.MjSpec:
     if servos:
         sensor.add_wrench_sensors(spec, base, cfg)
         arm.add_servos(spec, cfg)
+        payload.add_limb_servos(spec, cfg)
     return spec
 
 
@@ -126,6 +128,7 @@ def reference_spec(
     base.add_freejoint(name="astro_free")
     payload.add_virtual_mass(base, extra_mass_kg, extra_inertia_diag)
     table.add_table_top(spec, cfg, p, contact)
+    payload.add_limb_servos(spec, cfg)
     return spec
 
 

@@ -5,8 +5,14 @@ ASTRO's base body carries the body cylinder's, each limb link its rod's; the pro
 rigid body with the combined rod and tip. The massless mount (a cylinder along +z_B up to
 the sensor) and the limb links never collide; the feet (``foot{i}``, spheres with the
 table's contact parameters) and the body / probe rod (geom ``body``, MuJoCo's default contact
-parameters) collide with the table only. Limb hinges ``limb{i}_yaw|pitch|knee`` rest at the
-configured posture (``ref`` = ``springref``) on their stiffness and damping.
+parameters) collide with the table only. Limb hinges ``limb{i}_yaw|pitch|knee`` (``ref`` = the
+configured rest posture, range ``joint_limits_deg``, the configured damping) are driven by
+position servos ``limb{i}_yaw|pitch|knee_servo`` (:func:`add_limb_servos`).
+
+The limb servos (issue 13): torque :math:`\tau = k\\,(q_{rest} + u - q)` clipped to
+``max_torque_Nm``, :math:`k` = ``joint_stiffness_Nm_rad``, the control :math:`u` the target's
+offset from the rest posture (so u = 0, MuJoCo's default control, holds the rest posture:
+the former passive spring, eq. (11), exactly); the joint damping is the servo's damping.
 """
 
 from __future__ import annotations
@@ -65,8 +71,7 @@ def _add_limb(base: mujoco.MjsBody, rob: astro.Astro, contact: Contact, i: int) 
             type=mujoco.mjtJoint.mjJNT_HINGE,
             axis=axis,
             ref=q_rest[j],
-            springref=q_rest[j],
-            stiffness=[limbs.joint_stiffness_Nm_rad[j], 0.0, 0.0],
+            range=np.radians(limbs.joint_limits_deg[j]),
             damping=[limbs.joint_damping_Nms_rad[j], 0.0, 0.0],
         )
         m, length = limbs.link_masses_kg[j], lengths[j]
@@ -143,3 +148,35 @@ def add_virtual_mass(base: mujoco.MjsBody, mass_kg: float, inertia_diag: np.ndar
         extra.mass = float(mass_kg)
         extra.ipos = np.zeros(3)
         extra.inertia = inertia
+
+
+def limb_servo_name(i: int, j: int) -> str:
+    """Name of the servo of joint j (0 yaw, 1 pitch, 2 knee) of limb i (0-based)."""
+    return f"limb{i + 1}_{LIMB_JOINTS[j]}_servo"
+
+
+def add_limb_servos(spec: mujoco.MjSpec, cfg: Config) -> None:
+    r"""One position servo per limb joint: force :math:`k\,u + k\,q_{rest} - k\,q`
+    (gain k, affine bias), u in ``joint_limits - q_rest`` [rad], force within
+    +/- ``max_torque_Nm`` [N m]. Nothing for the probe."""
+    if cfg.robot.payload != "astro":
+        return
+    limbs = cfg.robot.limbs
+    q_rest = np.radians(limbs.posture_deg)
+    for i in range(limbs.count):
+        for j in range(3):
+            k, tau = limbs.joint_stiffness_Nm_rad[j], limbs.max_torque_Nm[j]
+            lo, hi = np.radians(limbs.joint_limits_deg[j])
+            spec.add_actuator(
+                name=limb_servo_name(i, j),
+                target=f"limb{i + 1}_{LIMB_JOINTS[j]}",
+                trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                gainprm=[k] + [0.0] * 9,
+                biasprm=[k * q_rest[j], -k] + [0.0] * 8,
+                ctrllimited=True,
+                ctrlrange=[lo - q_rest[j], hi - q_rest[j]],
+                forcelimited=True,
+                forcerange=[-tau, tau],
+            )
