@@ -122,6 +122,24 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+NO_GO_EXIT = 4
+"""Exit status of `mgemu preview` when the verdict is no-go."""
+
+
+def cmd_preview(args: argparse.Namespace) -> int:
+    from app.experiments.plans import load_plan
+    from app.experiments.preview import format_preview, preview_plan
+
+    cfg = config_mod.load(None, args.set)
+    plan = load_plan(args.plan, cfg)
+    result = preview_plan(plan, cfg, emulation=not args.reference_only)
+    if args.json:
+        print(json.dumps(result.summary()))
+    else:
+        print(format_preview(result))
+    return 0 if result.verdict == "go" else NO_GO_EXIT
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     names = config_mod.list_experiments()
     if not names:
@@ -374,6 +392,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
+
+    pv = sub.add_parser(
+        "preview",
+        help="predict a limb-motion plan (reference world + emulation): go/no-go; exit 4 on no-go",
+    )
+    pv.add_argument("plan", help="plan name (config/plans/NAME.yaml) or a plan YAML file")
+    with_set(pv)
+    pv.add_argument("--json", action="store_true", help="print one JSON object")
+    pv.add_argument(
+        "--reference-only", action="store_true", help="skip the (slower) emulation prediction"
+    )
+    pv.set_defaults(func=cmd_preview)
 
     s = sub.add_parser("serve", help="start the engine and the web console")
     s.add_argument("--experiment", default="astro_landing", help="initial experiment preset")

@@ -35,6 +35,7 @@ from app.control.virtual_body import (
 )
 from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
 from app.maths.se3 import SE3
+from app.model.astro import posture_com_shift_B
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
 from app.model.pa10 import PA10Kinematics
 from app.types.rig import ArmState, DriverHealth, WrenchSample
@@ -82,6 +83,8 @@ class EmulationController:
         self.mount = mount_from_config(cfg)
         self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg))
         self.payload = self.payload_model(cfg)
+        self._com_rest_S = self.payload.com_S.copy()
+        self._posture: np.ndarray | None = None
         params = AdmittanceParams(
             m=np.asarray(cfg.controller.m, float),
             K=np.asarray(cfg.controller.K, float),
@@ -117,6 +120,22 @@ class EmulationController:
     def set_bias(self, bias_S: np.ndarray) -> None:
         p = self.payload
         self.payload = PayloadModel(p.mass_kg, p.com_S, np.asarray(bias_S, float))
+
+    def set_limb_posture(self, q_limbs_rad: np.ndarray) -> None:
+        """Move the compensated payload's centre of mass with ASTRO's limbs, at joint angles
+        q_limbs_rad (3 n_limbs,) [rad] (what the robot reports or is commanded): the rest
+        value (model or calibrated) plus the model's shift from the rest posture. Without
+        it a moved limb leaves a weight torque in the wrench that tilts the emulated body.
+        """
+        q = np.asarray(q_limbs_rad, dtype=float)
+        if self._posture is not None and np.array_equal(q, self._posture):
+            return
+        self._posture = q.copy()
+        shift_S = self.mount.T_F_S.R.T @ (
+            self.mount.T_F_B.R @ posture_com_shift_B(self.cfg.robot, q)
+        )
+        p = self.payload
+        self.payload = PayloadModel(p.mass_kg, self._com_rest_S + shift_S, p.bias_S)
 
     # ------------------------------------------------------------------ the stages' knobs
 

@@ -22,14 +22,14 @@ CUBIC_PEAK_RATE = 1.5
 """Peak of d sigma / ds for the cubic ramp [-]."""
 
 
-def blend(interpolation: str, s: float) -> float:
-    """sigma(s) of a ramp, s in [0, 1] (clipped) [-]."""
-    s = min(max(s, 0.0), 1.0)
+def blend(interpolation: str, s: np.ndarray | float) -> np.ndarray:
+    """sigma(s) of a ramp, s clipped to [0, 1] [-] (elementwise)."""
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
     if interpolation == "linear":
         return s
     if interpolation == "cubic":
         return s * s * (3.0 - 2.0 * s)
-    return 1.0  # hold: at the target from the step's start
+    return np.ones_like(s)  # hold: at the target from the step's start
 
 
 def step_starts_rad(plan: Plan, rest_rad: np.ndarray) -> list[np.ndarray]:
@@ -42,19 +42,31 @@ def step_starts_rad(plan: Plan, rest_rad: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def limb_targets_rad(plan: Plan, t_s: float, rest_rad: np.ndarray) -> np.ndarray:
-    """Joint targets of every limb joint at plan time t_s [s] -> (3 n_limbs,) [rad].
+def limb_target_series(plan: Plan, t_s: np.ndarray, rest_rad: np.ndarray) -> np.ndarray:
+    """Joint targets at each plan time of t_s (n,) [s] -> (n, 3 n_limbs) [rad].
 
     rest_rad: (3 n_limbs,) the rest posture, held before the first step.
     """
-    q = np.array(rest_rad, dtype=float)
-    for step, q_a in zip(plan.steps, step_starts_rad(plan, q), strict=True):
-        if t_s < step.t_start_s:
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    rest = np.asarray(rest_rad, dtype=float)
+    q = np.tile(rest, (t.size, 1))
+    for step, q_a in zip(plan.steps, step_starts_rad(plan, rest), strict=True):
+        on = t >= step.t_start_s
+        if not on.any():
             break
         q_b = np.asarray(step.targets_rad, dtype=float)
-        s = (t_s - step.t_start_s) / step.duration_s if step.duration_s > 0 else 1.0
-        q = q_a + (q_b - q_a) * blend(step.interpolation, s)
+        if step.duration_s > 0:
+            s = (t[on] - step.t_start_s) / step.duration_s
+        else:
+            s = np.ones(int(on.sum()))
+        q[on] = q_a + np.outer(blend(step.interpolation, s), q_b - q_a)
     return q
+
+
+def limb_targets_rad(plan: Plan, t_s: float, rest_rad: np.ndarray) -> np.ndarray:
+    """Joint targets of every limb joint at plan time t_s [s] -> (3 n_limbs,) [rad]
+    (:func:`limb_target_series` at one time)."""
+    return limb_target_series(plan, np.array([t_s]), rest_rad)[0]
 
 
 def peak_rate_rad_s(step: PlanStep, q_start_rad: np.ndarray) -> np.ndarray:

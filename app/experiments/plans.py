@@ -7,6 +7,10 @@ values are a :class:`~app.errors.ConfigError` naming the file and the YAML path)
     asteroid: itokawa          # a gravity preset (controller.gravity.preset)
     horizon_s: 10              # how long to preview and run [s] (default: the steps' end)
     target_radius_m: 0.25      # B must stay in / land in this radius around its start (x, y)
+    keep_contact: false        # true: must stay on the table (a reach while attached) ...
+    attach_tolerance_m: 0.005  # ... B rising at most this above its first contact [m]
+    max_contact_force_N: 100   # largest total contact force accepted [N]
+    max_tilt_deg: 30           # largest tilt of B from its start attitude accepted [deg]
     approach:                  # B's initial state
       velocity_m_s: [0, 0, -0.03]
       attitude_rpy_deg: [0, 0, 0]
@@ -87,6 +91,10 @@ class PlanModel(_Model):
     asteroid: Literal["micro", "itokawa", "ryugu", "bennu", "eros", "zero"] = "itokawa"
     horizon_s: Annotated[float, Field(gt=0.0, le=MAX_HORIZON_S)] | None = None
     target_radius_m: Annotated[float, Field(gt=0.0, le=10.0)] = 0.25
+    keep_contact: bool = False
+    attach_tolerance_m: Annotated[float, Field(gt=0.0, le=1.0)] = 0.005
+    max_contact_force_N: Annotated[float, Field(gt=0.0, le=1e5)] = 100.0
+    max_tilt_deg: Annotated[float, Field(gt=0.0, le=180.0)] = 30.0
     approach: ApproachModel = ApproachModel()
     steps: Annotated[list[StepModel], Field(max_length=MAX_STEPS)] = []
 
@@ -243,6 +251,10 @@ def plan_from_data(data: Any, cfg: Config, source: str = "plan") -> Plan:
         asteroid=m.asteroid,
         horizon_s=m.horizon_s,
         target_radius_m=m.target_radius_m,
+        keep_contact=m.keep_contact,
+        attach_tolerance_m=m.attach_tolerance_m,
+        max_contact_force_N=m.max_contact_force_N,
+        max_tilt_deg=m.max_tilt_deg,
     )
 
 

@@ -111,14 +111,20 @@ class Astro:
         """Foot positions at the rest posture, in B [m] -> (n, 3)."""
         return np.array([self.limb_fk(i, self.q_rest_rad) for i in range(self.n_limbs)])
 
-    def parts(self) -> list[RigidPart]:
-        """Body and limb links at the rest posture as rigid parts in B."""
+    def parts(self, q_limbs_rad: np.ndarray | None = None) -> list[RigidPart]:
+        """Body and limb links as rigid parts in B, limbs at the rest posture or at
+        q_limbs_rad (3 n_limbs,) [rad] (limb 1 yaw, pitch, knee, limb 2, ...)."""
         cfg, limbs = self.cfg, self.cfg.limbs
         h = cfg.body_height_m
+        q_all = (
+            np.tile(self.q_rest_rad, self.n_limbs)
+            if q_limbs_rad is None
+            else np.asarray(q_limbs_rad, dtype=float)
+        ).reshape(self.n_limbs, 3)
         body_i = cylinder_inertia(cfg.body_mass_kg, cfg.body_radius_m, h)[[1, 2, 0]]
         parts = [RigidPart("body", cfg.body_mass_kg, np.array([0, 0, -h / 2]), np.diag(body_i))]
         for i in range(self.n_limbs):
-            frames = self.link_frames_B(i, self.q_rest_rad)
+            frames = self.link_frames_B(i, q_all[i])
             for j in range(3):
                 p, r = frames[j].p, frames[j].R
                 m, length = limbs.link_masses_kg[j], self.lengths_m[j]
@@ -172,3 +178,12 @@ def payload_parts(robot_cfg: RobotConfig) -> list[RigidPart]:
 def payload_properties(robot_cfg: RobotConfig) -> PayloadProperties:
     """Mass, com in B and inertia of everything below the sensor, at the rest posture."""
     return combine(payload_parts(robot_cfg))
+
+
+def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
+    """How far ASTRO's centre of mass moves in B when its limbs go from the rest posture to
+    q_limbs_rad (3 n_limbs,) [rad] -> (3,) [m] (zero for the probe)."""
+    if robot_cfg.payload == "probe":
+        return np.zeros(3)
+    rob = Astro(robot_cfg)
+    return combine(rob.parts(q_limbs_rad)).com_B - combine(rob.parts()).com_B

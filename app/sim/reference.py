@@ -61,8 +61,10 @@ class RobotIds:
 
     def limb_controls(self, model: mujoco.MjModel, q_rad: np.ndarray) -> np.ndarray:
         """Servo controls (offsets from the rest posture, clipped to the joint limits) that
-        hold the limb joints at targets q_rad (3 n_limbs,) [rad]."""
-        q = np.asarray(q_rad, dtype=float).reshape(len(self.limb_servos))
+        hold the limb joints at targets q_rad (..., 3 n_limbs) [rad] -> (..., 3 n_limbs)."""
+        q = np.asarray(q_rad, dtype=float)
+        if q.shape[-1:] != self.limb_servos.shape:
+            raise EmulatorError(f"limb targets: {self.limb_servos.size} values, got {q.shape}")
         if not np.all(np.isfinite(q)):
             raise EmulatorError(f"limb targets must be finite, got {q}")
         a = self.limb_servos

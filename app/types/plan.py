@@ -69,6 +69,16 @@ class Plan:
     target_radius_m: float = 0.25
     """Radius of the target area around B's start (x, y) the robot must stay in or land
     in [m]."""
+    keep_contact: bool = False
+    """The robot must keep touching the table from its first contact on (a reach while
+    attached); False: it may fly (a hop) but must come back within the target area."""
+    attach_tolerance_m: float = 0.005
+    """keep_contact plans: how far B may rise above its height at the first contact [m]
+    (in micro-gravity nothing holds the feet down; a robot that drifts off fails)."""
+    max_contact_force_N: float = 100.0
+    """Largest total table contact force the preview accepts [N]."""
+    max_tilt_deg: float = 30.0
+    """Largest tilt of B from its start attitude the preview accepts [deg]."""
 
     @property
     def steps_end_s(self) -> float:

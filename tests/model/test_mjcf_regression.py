@@ -4,6 +4,10 @@ The MjSpec builder replaced an f-string MJCF builder; every array of the compile
 equal to 1e-9 for seven configurations (the equivalence test that ran before the old builder
 was deleted). These literals, taken from the old builder with the default Config, keep the
 models from drifting silently: a change here must be a deliberate change of the model.
+
+Deliberate change (issue 13): ASTRO's limb stiffness moved from the joints (132 N m/rad in
+all) to the 18 limb position servos (``limb_servo_kp``, the same 132), the limb joints got
+their ranges (``robot.limbs.joint_limits_deg``) and the servos their torque limits.
 """
 
 from __future__ import annotations
@@ -19,10 +23,10 @@ EXTRA_KG, EXTRA_INERTIA = 1.2, np.array([0.01, 0.02, 0.03])
 
 COUNTS = {
     # nbody, njnt, ngeom, nsite, nsensor, nu, na, nv
-    "astro": (29, 26, 37, 3, 2, 14, 7, 26),
+    "astro": (29, 26, 37, 3, 2, 32, 7, 26),
     "probe": (11, 8, 14, 3, 2, 14, 7, 8),
 }
-REFERENCE_COUNTS = {"astro": (22, 20, 28, 25), "probe": (4, 2, 5, 7)}  # nbody, njnt, ngeom, nv
+REFERENCE_COUNTS = {"astro": (22, 20, 28, 25, 18), "probe": (4, 2, 5, 7, 0)}  # nbody .. nv, nu
 PAYLOAD = {  # mass [kg], com z in B [m] (x = y = 0)
     "astro": (4.62, -0.045548470510663124),
     "probe": (2.0, -0.11666666666666661),
@@ -37,12 +41,14 @@ FINGERPRINT = {  # sums over the whole model: testbed, reference (with the extra
     "astro": (
         {"body_mass": 36.345, "body_inertia": 0.7563918867750001, "body_pos": 4.011312701892219,
          "body_ipos": 1.54915, "geom_size": 9.58285, "geom_friction": 34.3887,
-         "jnt_stiffness": 20132.0, "dof_damping": 217.1960933535324,
-         "jnt_range": 43.77285764001778, "dof_armature": 6.7},
+         "jnt_stiffness": 20000.0, "dof_damping": 217.1960933535324,
+         "jnt_range": 89.32595111706978, "dof_armature": 6.7, "limb_servo_kp": 132.0,
+         "limb_servo_torque": 180.0},
         {"body_mass": 6.12, "body_inertia": 0.17595828, "body_pos": 3.6030127018922196,
          "body_ipos": 0.86, "geom_size": 8.226, "geom_friction": 25.3428,
-         "jnt_stiffness": 20132.0, "dof_damping": 217.1960933535324, "jnt_range": 0.0,
-         "dof_armature": 0.0},
+         "jnt_stiffness": 20000.0, "dof_damping": 217.1960933535324,
+         "jnt_range": 45.553093477052, "dof_armature": 0.0, "limb_servo_kp": 132.0,
+         "limb_servo_torque": 180.0},
     ),
     "probe": (
         {"body_mass": 33.725, "body_inertia": 0.7230402734416668, "body_pos": 2.0583,
@@ -62,6 +68,7 @@ def _cfg(payload: str) -> Config:
 
 
 def _fingerprint(m: mujoco.MjModel) -> dict[str, float]:
+    limbs = [a for a in range(m.nu) if m.actuator(a).name.startswith("limb")]
     return {
         "body_mass": m.body_mass.sum(),
         "body_inertia": m.body_inertia.sum(),
@@ -73,6 +80,8 @@ def _fingerprint(m: mujoco.MjModel) -> dict[str, float]:
         "dof_damping": m.dof_damping.sum(),
         "jnt_range": np.abs(m.jnt_range).sum(),
         "dof_armature": m.dof_armature.sum(),
+        "limb_servo_kp": m.actuator_gainprm[limbs, 0].sum(),
+        "limb_servo_torque": np.abs(m.actuator_forcerange[limbs]).sum(),
     }
 
 
@@ -84,7 +93,7 @@ def test_counts_of_bodies_joints_geoms_sensors(payload: str) -> None:
     m = mjcf.testbed_model(cfg)
     assert (m.nbody, m.njnt, m.ngeom, m.nsite, m.nsensor, m.nu, m.na, m.nv) == COUNTS[payload]
     r = mjcf.reference_model(cfg, EXTRA_KG, EXTRA_INERTIA)
-    assert (r.nbody, r.njnt, r.ngeom, r.nv) == REFERENCE_COUNTS[payload]
+    assert (r.nbody, r.njnt, r.ngeom, r.nv, r.nu) == REFERENCE_COUNTS[payload]
 
 
 @pytest.mark.parametrize("payload", ["astro", "probe"])

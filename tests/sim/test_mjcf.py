@@ -27,13 +27,13 @@ def _testbed(cfg: Config) -> mujoco.MjModel:
 @pytest.mark.parametrize("variant", ["default", "probe", "tilted"])
 def test_models_compile(variant):
     """Testbed and reference models compile with the expected joints (arm or free joint
-    first, the table's slide last), actuators and feet."""
+    first, the table's slide last), actuators (arm servos, one servo per limb joint) and feet."""
     cfg = _cfg(variant)
     n_limb_dofs = 0 if variant == "probe" else 3 * cfg.robot.limbs.count
     tb = _testbed(cfg)
-    assert (tb.nv, tb.nu, tb.na) == (7 + n_limb_dofs + 1, 14, 7)
+    assert (tb.nv, tb.nu, tb.na) == (7 + n_limb_dofs + 1, 14 + n_limb_dofs, 7)
     ref = mjcf.reference_model(cfg, 1.0, np.full(3, 0.01))
-    assert ref.nv == 6 + n_limb_dofs + 1
+    assert (ref.nv, ref.nu) == (6 + n_limb_dofs + 1, n_limb_dofs)
     for model in (tb, ref):
         assert model.jnt_dofadr[model.joint("table_slide").id] == model.nv - 1
     for model in (tb, ref):

@@ -1,4 +1,5 @@
-# Push-off hop from rest on the table (Ryugu): crouch slowly, then extend the legs fast.
+# Push-off hop from rest on the table (Ryugu, escape velocity 0.37 m/s): crouch slowly,
+# extend back to stance in 0.6 s (about 0.09 m/s), tuck in flight.
 name: hop
 description: From rest on the table, crouch, push off with all six legs, tuck in flight.
 asteroid: ryugu
@@ -8,5 +9,5 @@ approach:
   clearance_m: 0.0
 steps:
   - {posture: crouch, duration_s: 1.0, interpolation: cubic, label: crouch}
-  - {posture: reach, duration_s: 0.25, interpolation: linear, label: push off}
+  - {posture: stance, duration_s: 0.6, interpolation: linear, label: push off}
   - {posture: tuck, duration_s: 1.0, interpolation: cubic, label: tuck in flight}

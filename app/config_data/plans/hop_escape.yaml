@@ -1,5 +1,6 @@
-# The hop of hop.yaml, pushed harder, on Itokawa (escape velocity 0.17 m/s): the robot
-# would leave the asteroid for good. Its preview must be a no-go.
+# A harder push-off (crouch to reach, legs stretched, in 0.6 s: about 0.25 m/s) on Itokawa,
+# whose escape velocity is 0.17 m/s: the robot would leave the asteroid for good. Its
+# preview must be a no-go, for that reason.
 name: hop_escape
 description: A push-off faster than Itokawa's escape velocity (must be refused).
 asteroid: itokawa
@@ -9,5 +10,5 @@ approach:
   clearance_m: 0.0
 steps:
   - {posture: crouch, duration_s: 1.0, interpolation: cubic, label: crouch}
-  - {posture: reach, duration_s: 0.15, interpolation: linear, label: hard push off}
+  - {posture: reach, duration_s: 0.6, interpolation: cubic, label: hard push off}
   - {posture: tuck, duration_s: 1.0, interpolation: cubic, label: tuck in flight}

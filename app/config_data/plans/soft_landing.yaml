@@ -1,8 +1,9 @@
-# Soft landing on Itokawa: ASTRO crouches (wide and low) before touchdown, so the feet meet
-# the table spread out and the softer knees take the impact.
+# Soft landing on Eros (where NEAR Shoemaker touched down): ASTRO crouches (wide and low)
+# before touchdown, so the feet meet the table spread out, and holds the crouch. Eros's
+# gravity (6e-3 m/s^2) brings a rebound back within seconds, near where it touched.
 name: soft_landing
 description: Approach at 3 cm/s, crouch before touchdown, hold the crouch after landing.
-asteroid: itokawa
+asteroid: eros
 horizon_s: 10.0
 target_radius_m: 0.25
 approach:

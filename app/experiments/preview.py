@@ -1,0 +1,256 @@
+r"""Preview a teleoperation plan before it runs: predict it, then go or no-go (issue 13).
+
+Two predictions, neither touching a running rig (each builds its own world):
+
+- **reference**: the robot truly free-floating in the asteroid's gravity (the landing
+  finder's reference world, :class:`app.sim.landing_world.LandingWorld`), the plan's limb
+  targets as open-loop servo controls, one :func:`mujoco.rollout` call (C speed);
+- **emulation**: the simulated testbed (PA10 + F/T sensor + admittance controller, a fresh
+  :class:`app.sim.testbed.SimRig` whatever ``cfg.rig`` says) stepped free-running, the
+  targets applied each control cycle.
+
+Limb targets change once per control cycle in both (zero-order hold). Every check has its
+value, limit, unit and a reason (:func:`app.experiments.preview_checks.world_checks`); the
+verdict is 'go' when all pass.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from app.config import Config, with_values
+from app.control.plan_schedule import limb_target_series, limb_targets_rad
+from app.engine.session import Session
+from app.experiments.preview_checks import WorldRun, events_of, metrics_of, world_checks
+from app.maths.rotations import matrix_to_quat, rot_x, rot_y, rot_z
+from app.model.emulated import emulated_com_velocity
+from app.sim.landing_world import STATE_SPEC, LandingWorld, start_position_W
+from app.sim.testbed import SimRig
+from app.types.plan import Plan
+from app.types.preview import Check, PreviewResult, Trajectory, Verdict, WorldPrediction
+
+TRAJECTORY_DT_S = 0.01
+"""Sample period of the predicted trajectories in a result [s] (the checks use every cycle)."""
+
+
+def plan_config(plan: Plan, cfg: Config) -> Config:
+    """The configuration a plan runs in: its asteroid's gravity, its horizon, its approach
+    (start clearance, initial twist), free-running, on the simulated testbed."""
+    a = plan.approach
+    return with_values(
+        cfg,
+        {
+            "rig": "sim",
+            "loop.pacing": "free",
+            "controller.gravity.preset": plan.asteroid,
+            "experiment.duration_s": plan.duration_s,
+            "experiment.start_height_m": a.clearance_m,
+            "experiment.landing_velocity_m_s": 0.0,
+            "experiment.initial_twist_W": [*a.velocity_m_s, *a.angular_velocity_rad_s],
+            "experiment.pulse": None,
+            "experiment.reference": False,
+        },
+    )
+
+
+def rest_targets_rad(cfg: Config) -> np.ndarray:
+    """The rest posture of every limb joint (3 n_limbs,) [rad]."""
+    limbs = cfg.robot.limbs
+    return np.radians(np.tile(limbs.posture_deg, limbs.count))
+
+
+def attitude_W_B(plan: Plan) -> np.ndarray:
+    """R_W_B of the approach: roll, pitch, yaw about W's fixed x, y, z -> (3, 3)."""
+    r, p, y = np.radians(plan.approach.attitude_rpy_deg)
+    return rot_z(y) @ rot_y(p) @ rot_x(r)
+
+
+# --------------------------------------------------------------------------- reference
+
+
+def predict_reference(plan: Plan, cfg: Config) -> WorldRun:
+    """The plan in the free-floating reference world (one rollout), sampled every control
+    cycle."""
+    world = LandingWorld(cfg)
+    m, placer = world.model, world.placer
+    rot = attitude_W_B(plan)
+    p0 = start_position_W(cfg, rot, cfg.surface.tilt_deg, plan.approach.clearance_m)
+    twist = np.r_[plan.approach.velocity_m_s, plan.approach.angular_velocity_rad_s]
+    placer.reset(p0, matrix_to_quat(rot), twist)
+    state0 = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+    mujoco.mj_getState(placer.model, placer.data, state0, STATE_SPEC)
+    sub, dt = cfg.loop.physics_substeps, cfg.loop.dt
+    n_cycles = int(round(plan.duration_s / dt))
+    t_cycles = np.arange(n_cycles) * dt
+    targets = limb_target_series(plan, t_cycles, rest_targets_rad(cfg))
+    ctrl = np.zeros((n_cycles, m.nu))
+    ctrl[:, placer.ids.limb_servos] = placer.ids.limb_controls(m, targets)
+    control = np.repeat(ctrl, sub, axis=0)[None]
+    st, se = rollout.rollout(m, mujoco.MjData(m), state0[None], control, nstep=n_cycles * sub)
+    st, se = st[0, sub - 1 :: sub], se[0, sub - 1 :: sub]  # the end of each control cycle
+    vals = world.read(st, se)
+    nq = m.nq
+    free_q, free_v = 1 + int(m.jnt_qposadr[m.joint("astro_free").id]), 1 + nq
+    ids = placer.ids
+    return WorldRun(
+        world="reference",
+        t_s=t_cycles + dt,
+        p_B_W=st[:, free_q : free_q + 3],
+        quat_W_B=st[:, free_q + 3 : free_q + 7],
+        v_B_W=st[:, free_v : free_v + 3],
+        w_B_W=vals["w_W"],
+        q_limbs_rad=st[:, 1 + ids.limb_qpos],
+        qd_limbs_rad_s=st[:, 1 + nq + ids.limb_dofs],
+        targets_rad=targets,
+        vcom_W=vals["vcom_W"],
+        contact_force_W=vals["foot_force_W"].sum(axis=1) + vals["hull_force_W"],
+        in_contact=(np.linalg.norm(vals["foot_force_W"], axis=-1) > 0).any(axis=-1)
+        | (np.linalg.norm(vals["hull_force_W"], axis=-1) > 0),
+        wrench_S=vals["wrench_S"],
+    )
+
+
+# --------------------------------------------------------------------------- emulation
+
+
+def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
+    """The plan on a fresh simulated testbed with the emulation controller, free-running."""
+    rig = SimRig(cfg)
+    session = Session(cfg, rig=rig, keep_history=False)
+    rest = rest_targets_rad(cfg)
+    rows: list[tuple] = []
+    try:
+        session.start()
+        while not session.done:
+            t = session.t_s
+            if t >= 0.0:
+                q = limb_targets_rad(plan, t, rest)
+                rig.set_limb_targets(q)
+                session.controller.set_limb_posture(q)
+            rec = session.step()
+            if rec.t_s >= 0.0 and rec.truth is not None:
+                qd = rig.data.qvel[rig.ids.limb_dofs].copy()
+                rows.append((rec, qd))
+            if session.controller.safety.state.name == "FAULT":
+                break
+    finally:
+        session.finish()
+        rig.close()
+    sup = session.controller.safety
+    fault = sup.reason if sup.state.name == "FAULT" else None
+    return _emulation_run(plan, cfg, session, rows, rest, fault)
+
+
+def _emulation_run(
+    plan: Plan,
+    cfg: Config,
+    session: Session,
+    rows: list[tuple],
+    rest: np.ndarray,
+    fault: str | None,
+) -> WorldRun:
+    dt = cfg.loop.dt
+    t = np.array([r.t_s for r, _ in rows]) + dt  # the state at the end of the cycle
+    truth = [r.truth for r, _ in rows]
+    twist = np.array([b.twist_B_W for b in truth]).reshape(-1, 6)
+    feet = np.array([b.foot_force_W for b in truth])
+    vcom = np.array([b.vcom_W for b in truth]).reshape(-1, 3)
+    q_arm = np.array([r.q_arm_true_rad for r, _ in rows]).reshape(-1, 7)
+    flange = np.array(
+        [session.controller.poses(q).T_W_F.p for q in q_arm[:: max(1, int(0.01 / dt))]]
+    ).reshape(-1, 3)
+    return WorldRun(
+        world="emulation",
+        t_s=t,
+        p_B_W=np.array([b.p_B_W for b in truth]).reshape(-1, 3),
+        quat_W_B=np.array([b.quat_W_B for b in truth]).reshape(-1, 4),
+        v_B_W=twist[:, :3],
+        w_B_W=twist[:, 3:],
+        q_limbs_rad=np.array([b.q_limbs_rad for b in truth]).reshape(len(rows), -1),
+        qd_limbs_rad_s=np.array([qd for _, qd in rows]).reshape(len(rows), -1),
+        targets_rad=limb_target_series(plan, t - dt, rest),
+        vcom_W=emulated_com_velocity(session.body, vcom, twist[:, :3]),
+        contact_force_W=feet.sum(axis=1) if feet.size else np.zeros((0, 3)),
+        in_contact=(np.linalg.norm(feet, axis=-1) > 0).any(axis=-1)
+        if feet.size
+        else np.zeros(0, bool),
+        wrench_S=np.array([r.wrench_raw_S for r, _ in rows]).reshape(-1, 6),
+        q_arm_rad=q_arm,
+        p_flange_W=flange,
+        fault=fault,
+    )
+
+
+# --------------------------------------------------------------------------- result
+
+
+def trajectory_of(run: WorldRun) -> Trajectory:
+    """The run sampled every TRAJECTORY_DT_S."""
+    dt = float(run.t_s[1] - run.t_s[0]) if len(run.t_s) > 1 else TRAJECTORY_DT_S
+    k = slice(None, None, max(1, int(round(TRAJECTORY_DT_S / dt))))
+    return Trajectory(
+        t_s=run.t_s[k].tolist(),
+        p_B_W=run.p_B_W[k].tolist(),
+        quat_W_B=run.quat_W_B[k].tolist(),
+        v_B_W=run.v_B_W[k].tolist(),
+        w_B_W=run.w_B_W[k].tolist(),
+        q_limbs_rad=run.q_limbs_rad[k].tolist(),
+    )
+
+
+def _prediction(run: WorldRun, plan: Plan, wall_s: float) -> WorldPrediction:
+    events = events_of(run)
+    return WorldPrediction(
+        world=run.world,
+        trajectory=trajectory_of(run),
+        events=events,
+        metrics=metrics_of(run, plan, events),
+        wall_s=wall_s,
+    )
+
+
+def preview_plan(plan: Plan, cfg: Config, *, emulation: bool = True) -> PreviewResult:
+    """Predict the plan in the reference world and (``emulation``) on the simulated testbed;
+    check every prediction; 'go' when every check passes."""
+    cfg_p = plan_config(plan, cfg)
+    predicted: dict[str, WorldPrediction] = {}
+    checks: list[Check] = []
+    worlds = [predict_reference] + ([predict_emulation] if emulation else [])
+    for predict in worlds:
+        t0 = time.perf_counter()
+        run = predict(plan, cfg_p)
+        wall = time.perf_counter() - t0
+        pred = _prediction(run, plan, wall)
+        predicted[run.world] = pred
+        checks += world_checks(run, plan, cfg_p, pred.events)
+    verdict: Verdict = "go" if all(c.passed for c in checks) else "no-go"
+    return PreviewResult(
+        plan=plan.name,
+        verdict=verdict,
+        checks=checks,
+        predicted=predicted,
+        duration_s=plan.duration_s,
+    )
+
+
+def format_preview(result: PreviewResult) -> str:
+    """The verdict as a checklist with units, then each world's events and wall time."""
+    lines = [f"plan {result.plan}: {result.verdict.upper()} ({result.duration_s:g} s previewed)"]
+    for c in result.checks:
+        mark = "ok  " if c.passed else "FAIL"
+        value = "n/a" if c.value is None else f"{c.value:.4g}"
+        limit = "" if c.limit is None else f" (limit {c.limit:.4g} {c.unit})"
+        lines.append(f"  [{mark}] {c.world:9s} {c.name}: {value} {c.unit}{limit}: {c.reason}")
+    for name, w in result.predicted.items():
+        ev = w.events
+        td = "none" if ev.touchdown_s is None else f"{ev.touchdown_s:.3f} s"
+        lo = "none" if ev.liftoff_s is None else f"{ev.liftoff_s:.3f} s"
+        lines.append(
+            f"  {name}: touchdown {td}, lift-off {lo}, predicted in {w.wall_s:.2f} s "
+            f"({result.duration_s / w.wall_s:.1f}x real time)"
+        )
+    return "\n".join(lines)
