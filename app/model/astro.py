@@ -180,10 +180,44 @@ def payload_properties(robot_cfg: RobotConfig) -> PayloadProperties:
     return combine(payload_parts(robot_cfg))
 
 
+def limb_links_moment_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
+    r"""Sum of mass x com of every limb link in B at joint angles q_limbs_rad (3 n,) [kg m]
+    -> (3,). With :math:`u = (\cos a, \sin a, 0)`, :math:`a = \phi_i + q_0` and
+    :math:`e(\theta) = R_z(a) R_y(\theta) e_x = (u \cos\theta, -\sin\theta)`, the link
+    coms are :math:`h_i + u L_0/2`, :math:`h_i + u L_0 + e(q_1) L_1/2` and
+    :math:`h_i + u L_0 + e(q_1) L_1 + e(q_1 + q_2) L_2/2` (vectorized :meth:`Astro.parts`)."""
+    limbs = robot_cfg.limbs
+    n = limbs.count
+    q = np.asarray(q_limbs_rad, dtype=float).reshape(n, 3)
+    phi = 2.0 * np.pi * np.arange(n) / n
+    hip = np.column_stack(
+        [robot_cfg.body_radius_m * np.cos(phi), robot_cfg.body_radius_m * np.sin(phi),
+         np.full(n, -0.5 * robot_cfg.body_height_m)]
+    )  # fmt: skip
+    a = phi + q[:, 0]
+    u = np.column_stack([np.cos(a), np.sin(a), np.zeros(n)])
+
+    def e(theta: np.ndarray) -> np.ndarray:
+        return np.column_stack([u[:, :2] * np.cos(theta)[:, None], -np.sin(theta)])
+
+    l0, l1, l2 = limbs.link_lengths_m
+    m0, m1, m2 = limbs.link_masses_kg
+    knee = hip + u * l0 + e(q[:, 1]) * l1
+    coms = (
+        m0 * (hip + u * (l0 / 2))
+        + m1 * (hip + u * l0 + e(q[:, 1]) * (l1 / 2))
+        + m2 * (knee + e(q[:, 1] + q[:, 2]) * (l2 / 2))
+    )
+    return coms.sum(axis=0)
+
+
 def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
     """How far ASTRO's centre of mass moves in B when its limbs go from the rest posture to
     q_limbs_rad (3 n_limbs,) [rad] -> (3,) [m] (zero for the probe)."""
     if robot_cfg.payload == "probe":
         return np.zeros(3)
-    rob = Astro(robot_cfg)
-    return combine(rob.parts(q_limbs_rad)).com_B - combine(rob.parts()).com_B
+    limbs = robot_cfg.limbs
+    mass = robot_cfg.body_mass_kg + limbs.count * sum(limbs.link_masses_kg)
+    rest = np.tile(np.radians(limbs.posture_deg), limbs.count)
+    moved = limb_links_moment_B(robot_cfg, q_limbs_rad) - limb_links_moment_B(robot_cfg, rest)
+    return moved / mass

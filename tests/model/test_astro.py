@@ -116,3 +116,13 @@ def test_payload_properties_match_mujoco(payload, world):
     assert got.mass_kg == pytest.approx(want.mass_kg, abs=1e-9)
     np.testing.assert_allclose(got.com_B, want.com_B, atol=1e-9)
     np.testing.assert_allclose(got.inertia_com, want.inertia_com, atol=1e-9)
+
+
+@given(st.lists(st.floats(-1.5, 1.5), min_size=18, max_size=18))
+def test_posture_com_shift_matches_the_parts(q):
+    """The vectorized com shift of a posture equals the com of the rigid parts at that
+    posture minus the rest posture's (parallel-axis combine)."""
+    cfg = Config().robot
+    rob = astro.Astro(cfg)
+    want = astro.combine(rob.parts(np.array(q))).com_B - astro.combine(rob.parts()).com_B
+    np.testing.assert_allclose(astro.posture_com_shift_B(cfg, np.array(q)), want, atol=1e-12)

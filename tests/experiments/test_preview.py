@@ -1,0 +1,130 @@
+"""Plan previews (issue 13): the escape hop is refused for its escape velocity, the soft
+landing goes in both worlds, the CLI prints the verdict as JSON and exits 4 on no-go, and a
+preview never touches a rig (app.experiments.preview)."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import numpy as np
+import pytest
+
+from app import cli, config
+from app.config import ESCAPE_VELOCITY_M_S, GRAVITY_PRESETS, with_values
+from app.experiments.plans import load_plan, plan_from_data
+from app.experiments.preview import preview_plan
+from app.sim.testbed import SimRig
+
+CFG = config.load()
+
+
+def _by_name(result, world: str) -> dict:
+    return {c.name: c for c in result.checks if c.world == world}
+
+
+def test_hop_escape_is_a_no_go_for_its_escape_velocity():
+    """The hard push-off leaves Itokawa faster than its 0.17 m/s escape velocity: no-go,
+    the escape check failing with that reason; the other reference checks pass."""
+    r = preview_plan(load_plan("hop_escape", CFG), CFG, emulation=False)
+    assert r.verdict == "no-go"
+    esc = _by_name(r, "reference")["escape velocity"]
+    assert not esc.passed
+    assert esc.limit == ESCAPE_VELOCITY_M_S["itokawa"] == 0.17
+    assert esc.value > 0.17 and "escape velocity 0.17 m/s" in esc.reason
+    assert "leave the asteroid" in esc.reason
+    assert [c.name for c in r.checks if not c.passed] == ["escape velocity"]
+    ev = r.predicted["reference"].events
+    assert ev.touchdown_s == 0.0 and ev.liftoff_s is not None and 1.0 < ev.liftoff_s < 2.0
+
+
+def test_same_hop_on_a_bigger_asteroid_goes():
+    """The gentle hop stays below Ryugu's 0.37 m/s: its departure is a pass."""
+    r = preview_plan(load_plan("hop", CFG), CFG, emulation=False)
+    esc = _by_name(r, "reference")["escape velocity"]
+    assert esc.passed and 0.0 < esc.value < 0.37
+
+
+def test_departure_speed_is_the_momentum_the_push_gives():
+    """Closed form: after lift-off the com moves at the constant speed it left with (minus
+    g t), and its lift-off is in the 'liftoff_s' event."""
+    r = preview_plan(load_plan("hop_escape", CFG), CFG, emulation=False)
+    tr = r.predicted["reference"]
+    m = tr.metrics
+    g = GRAVITY_PRESETS["itokawa"]
+    t_left = tr.events.liftoff_s
+    v_end = m["end_com_vz_m_s"]
+    assert v_end == pytest.approx(m["max_com_speed_m_s"] - g * (10.0 - t_left), rel=2e-3)
+
+
+@pytest.mark.slow
+def test_soft_landing_is_a_go_in_both_worlds():
+    """The soft landing on Eros passes every check in the reference world and on the
+    simulated testbed; both predict the touchdown within 0.1 s of each other."""
+    r = preview_plan(load_plan("soft_landing", CFG), CFG)
+    failed = [(c.world, c.name, c.reason) for c in r.checks if not c.passed]
+    assert r.verdict == "go", failed
+    ref, emu = r.predicted["reference"].events, r.predicted["emulation"].events
+    assert ref.touchdown_s is not None and emu.touchdown_s is not None
+    assert abs(ref.touchdown_s - emu.touchdown_s) < 0.1
+    names = {c.name for c in r.checks if c.world == "emulation"}
+    assert {"testbed safety", "arm joint limits", "arm workspace", "F/T range"} <= names
+
+
+def test_cli_preview_json_and_exit_4(capsys: pytest.CaptureFixture[str]):
+    """`mgemu preview PLAN --json` prints verdict, checks and predicted metrics (no
+    arrays); a no-go exits 4, a go 0."""
+    code = cli.main(["preview", "hop_escape", "--json", "--reference-only"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 4 and out["verdict"] == "no-go"
+    assert {"name", "passed", "value", "limit", "unit", "reason"} <= set(out["checks"][0])
+    ref = out["predicted"]["reference"]
+    assert "max_com_speed_m_s" in ref["metrics"] and ref["samples"] > 100
+    assert cli.main(["preview", "hop", "--reference-only"]) == 0
+    text = capsys.readouterr().out
+    assert "plan hop: GO" in text and "[ok  ] reference escape velocity" in text
+    assert "m/s" in text and "x real time" in text
+
+
+def test_preview_does_not_touch_a_rig():
+    """With cfg.rig = 'hardware' pointing at sockets on loopback, a preview (emulation too)
+    sends them nothing, and a live simulated rig beside it is not stepped."""
+    udp_ft, udp_arm = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    for s in (udp_ft, udp_arm, tcp):
+        s.bind(("127.0.0.1", 0))
+    tcp.listen()
+    for s in (udp_ft, udp_arm, tcp):
+        s.setblocking(False)
+    cfg = with_values(
+        CFG,
+        {
+            "rig": "hardware",
+            "hardware.netft.host": "127.0.0.1",
+            "hardware.netft.rdt_port": udp_ft.getsockname()[1],
+            "hardware.netft.http_port": tcp.getsockname()[1],
+            "hardware.arm_bridge.host": "127.0.0.1",
+            "hardware.arm_bridge.command_port": udp_arm.getsockname()[1],
+        },
+    )
+    live = SimRig(CFG)
+    live.start()
+    live.advance(0.01)
+    before = (live.data.time, live.data.qpos.copy(), live.cycle)
+    plan = plan_from_data(
+        {"name": "short", "asteroid": "eros", "horizon_s": 0.3,
+         "steps": [{"posture": "crouch", "duration_s": 0.2}]},
+        cfg,
+    )  # fmt: skip
+    r = preview_plan(plan, cfg)
+    assert set(r.predicted) == {"reference", "emulation"}
+    for s in (udp_ft, udp_arm):
+        with pytest.raises(BlockingIOError):
+            s.recv(2048)
+    with pytest.raises(BlockingIOError):
+        tcp.accept()
+    assert (live.data.time, live.cycle) == (before[0], before[2])
+    np.testing.assert_array_equal(live.data.qpos, before[1])
+    assert live.data.ctrl[live.ids.limb_servos].tolist() == [0.0] * 18
+    for s in (udp_ft, udp_arm, tcp):
+        s.close()
