@@ -204,7 +204,7 @@ def limb_checks(run: WorldRun, cfg: Config) -> list[Check]:
             JOINT_LIMIT_TOL_DEG,
             "deg",
             worst <= JOINT_LIMIT_TOL_DEG,
-            f"{name} comes {past[k]:.2f} deg {'past' if past[k] > 0 else 'inside'} its limit",
+            f"{name} comes {abs(past[k]):.2f} deg {'past' if past[k] > 0 else 'inside'} its limit",
             w,
         )
     ]
