@@ -2,6 +2,7 @@
 
     mgemu run astro_landing [--set controller.C=[0,0,0.1,0,0,0]] [--out run.mcap] [--json]
     mgemu serve [--host 127.0.0.1] [--port 8080] [--rig sim|kinematic|fake-hardware|hardware]
+                [--foxglove] [--foxglove-port 8765]
     mgemu export run.mcap --csv DIR
     mgemu report run.mcap [more.mcap ...] --out DIR
     mgemu recover cut.mcap --out fixed.mcap
@@ -14,8 +15,10 @@
     mgemu report DIR            (a find-landing result directory)
     mgemu list
 
-A user mistake (bad config value, unknown experiment, unreadable file) prints one clear
-line and exits with status 2; it never shows a traceback.
+Exit status: 0 done; 1 a check failed (``check-bridge``); 2 a user mistake (bad config
+value, unknown experiment, unreadable file: one clear line, never a traceback); 3 ``run``:
+the run faulted (the summary lists the faults, its metrics stop at the first); 130
+interrupted.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import numpy as np
 
 from app import config as config_mod
 from app.errors import EmulatorError
+from app.recording.live import DEFAULT_PORT as DEFAULT_FOXGLOVE_PORT
 from app.types.results import RunSummary, to_builtins
 
 log = logging.getLogger("mgemu")
@@ -88,6 +92,7 @@ def format_summary(summary: RunSummary) -> str:
     e, r = emu.restitution, ref.restitution
     if e is not None and r:
         lines.append(f"{'restitution error':32s}{100 * (e - r) / r:>15.1f}%")
+    lines += _safety_lines(summary)
     resp = summary.response
     if resp is not None:
         lines.append(
@@ -101,6 +106,20 @@ def format_summary(summary: RunSummary) -> str:
             vals = [_fmt(getattr(d, key), unit) for d in (resp.emulation, resp.closed_form)]
             lines.append(f"{label:32s}" + "".join(f"{v:>16s}" for v in vals))
     return "\n".join(lines)
+
+
+def _safety_lines(summary: RunSummary) -> list[str]:
+    """The safety state, each fault and, when not valid, why."""
+    safety = summary.safety
+    faults = ", ".join(f"{f.reason} at {f.t_s:.3f} s" for f in safety.faults) or "no faults"
+    lines = [f"{'safety':32s}{safety.final_state} ({faults})"]
+    lines.append(f"{'valid':32s}{'yes' if summary.valid else 'no'}")
+    lines += [f"  not valid: {why}" for why in summary.invalid]
+    return lines
+
+
+EXIT_FAULTED = 3
+"""``mgemu run``'s exit status when the run faulted."""
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -119,7 +138,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(format_summary(result.summary))
         if out is not None:
             print(f"session log: {out}")
-    return 0
+    return EXIT_FAULTED if result.summary.safety.faulted else 0
 
 
 NO_GO_EXIT = 4
@@ -347,7 +366,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if args.port is not None:
         values["console.port"] = args.port
     cfg = config_mod.load(args.experiment, args.set, values=values)
-    return serve(cfg, token=args.token, log_dir=Path(args.log_dir))
+    port = None
+    if args.foxglove or args.foxglove_port is not None:
+        port = DEFAULT_FOXGLOVE_PORT if args.foxglove_port is None else args.foxglove_port
+        if not 0 <= port <= 65535:
+            print(f"error: --foxglove-port must be 0..65535, got {port}", file=sys.stderr)
+            return 2
+    return serve(cfg, token=args.token, log_dir=Path(args.log_dir), foxglove_port=port)
 
 
 def cmd_check_bridge(args: argparse.Namespace) -> int:
@@ -384,7 +409,13 @@ def build_parser() -> argparse.ArgumentParser:
             help="override a config value, e.g. controller.K=[0,0,0,0,0,0]",
         )
 
-    r = sub.add_parser("run", help="run an experiment headless and summarize it")
+    r = sub.add_parser(
+        "run",
+        help="run an experiment headless and summarize it",
+        description="Run an experiment headless and summarize it, emulation beside "
+        "reference. Exit status: 0 done, 2 a bad config value or name, 3 the run faulted "
+        "(the summary lists the faults; its metrics stop at the first).",
+    )
     r.add_argument("experiment", help="preset name (see `mgemu list`) or a YAML file")
     with_set(r)
     r.add_argument("--out", help="session log path (.mcap); default runs/NAME-TIME.mcap")
@@ -413,6 +444,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rig", choices=["sim", "kinematic", "fake-hardware", "hardware"])
     s.add_argument("--token", help="operator token (default: $MGEMU_TOKEN or random)")
     s.add_argument("--log-dir", default="runs", help="where session logs go")
+    s.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also stream the live session to the Foxglove app (WebSocket on the console's "
+        f"host, port {DEFAULT_FOXGLOVE_PORT}; open ws://HOST:PORT in Foxglove)",
+    )
+    s.add_argument(
+        "--foxglove-port",
+        type=int,
+        metavar="PORT",
+        help=f"port of the Foxglove stream (implies --foxglove; default {DEFAULT_FOXGLOVE_PORT})",
+    )
     s.set_defaults(func=cmd_serve)
 
     e = sub.add_parser("export", help="export a session log to CSV")

@@ -154,3 +154,15 @@ def test_simulated_rigs_advance_time_by_whole_cycles(rig: Rig) -> None:
         assert t1 - t0 == pytest.approx(cfg.loop.dt, abs=1e-12)
     else:
         assert t1 >= t0
+
+
+def test_limb_targets_are_taken_or_refused_clearly(rig: Rig) -> None:
+    """set_limb_targets returns True where the rig drives ASTRO's limbs (the simulated
+    testbed) and False ("not supported": hardware, the kinematic double) elsewhere."""
+    from app.sim.testbed import SimRig
+
+    cfg = Config()
+    rig.reset(default_start(cfg))
+    rig.start()
+    rest = np.radians(np.tile(cfg.robot.limbs.posture_deg, cfg.robot.limbs.count))
+    assert rig.set_limb_targets(rest) is isinstance(rig, SimRig)
