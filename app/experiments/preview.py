@@ -28,6 +28,7 @@ from app.engine.session import Session
 from app.experiments.preview_checks import WorldRun, events_of, metrics_of, world_checks
 from app.maths.rotations import matrix_to_quat, rot_x, rot_y, rot_z
 from app.model.emulated import emulated_com_velocity
+from app.model.start_pose import default_start
 from app.sim.landing_world import STATE_SPEC, LandingWorld, start_position_W
 from app.sim.testbed import SimRig
 from app.types.plan import Plan
@@ -117,8 +118,31 @@ def predict_reference(plan: Plan, cfg: Config) -> WorldRun:
 # --------------------------------------------------------------------------- emulation
 
 
+def sagged_clearance_m(rig: SimRig, cfg: Config) -> float:
+    """Gap between the lowest foot and the table top along its normal once the testbed has
+    placed B at the configured start and the limbs hang under 1 g [m] (the start height is
+    measured on the rest posture; the limbs sag below it)."""
+    rig.reset(default_start(cfg))
+    normal = rot_y(np.radians(cfg.surface.tilt_deg))[:, 2]
+    s = cfg.surface
+    top = np.array([s.center_m[0], s.center_m[1], s.height_m])
+    feet = rig.truth().p_feet_W
+    return float(((feet - top) @ normal).min() - cfg.robot.limbs.foot_radius_m)
+
+
+def emulation_config(plan: Plan, cfg: Config) -> Config:
+    """The plan's config with the start height corrected for the limbs' 1 g sag, so the
+    feet start at the plan's clearance (resting: touching, unloaded, when the sensor is
+    tared) on the testbed as in the reference world."""
+    if cfg.robot.payload != "astro":
+        return cfg
+    sag = plan.approach.clearance_m - sagged_clearance_m(SimRig(cfg), cfg)
+    return with_values(cfg, {"experiment.start_height_m": plan.approach.clearance_m + sag})
+
+
 def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
     """The plan on a fresh simulated testbed with the emulation controller, free-running."""
+    cfg = emulation_config(plan, cfg)
     rig = SimRig(cfg)
     session = Session(cfg, rig=rig, keep_history=False)
     rest = rest_targets_rad(cfg)

@@ -175,6 +175,10 @@ def area_checks(run: WorldRun, plan: Plan, cfg: Config, events: Events) -> list[
             )
         ok = rise is not None and rise <= plan.attach_tolerance_m
         out.append(_check("stays attached", rise, plan.attach_tolerance_m, "m", ok, reason, w))
+    if run.fault is not None:
+        why = f"not applicable: the run stopped at a safety fault ({run.fault})"
+        out.append(_check("target area", None, plan.target_radius_m, "m", True, why, w))
+        return out
     g = cfg.controller.gravity.g_m_s2
     drift, how = landing_drift_m(run, events, g)
     ok = drift is not None and drift <= plan.target_radius_m

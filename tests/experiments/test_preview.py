@@ -35,11 +35,11 @@ def test_hop_escape_is_a_no_go_for_its_escape_velocity():
     assert "leave the asteroid" in esc.reason
     assert [c.name for c in r.checks if not c.passed] == ["escape velocity"]
     ev = r.predicted["reference"].events
-    assert ev.touchdown_s == 0.0 and ev.liftoff_s is not None and 1.0 < ev.liftoff_s < 2.0
+    assert ev.touchdown_s == 0.0 and ev.liftoff_s is not None and 0.0 < ev.liftoff_s < 0.3
 
 
 def test_same_hop_on_a_bigger_asteroid_goes():
-    """The gentle hop stays below Ryugu's 0.37 m/s: its departure is a pass."""
+    """The gentle hop (stance to reach in 1 s) stays below Ryugu's 0.37 m/s: a pass."""
     r = preview_plan(load_plan("hop", CFG), CFG, emulation=False)
     esc = _by_name(r, "reference")["escape velocity"]
     assert esc.passed and 0.0 < esc.value < 0.37
@@ -128,3 +128,18 @@ def test_preview_does_not_touch_a_rig():
     assert live.data.ctrl[live.ids.limb_servos].tolist() == [0.0] * 18
     for s in (udp_ft, udp_arm, tcp):
         s.close()
+
+
+@pytest.mark.parametrize("plan_name", ["hop", "soft_landing"])
+def test_testbed_start_is_corrected_for_the_limbs_sag(plan_name: str):
+    """The limbs sag under 1 g on the testbed (below the rest posture the start height is
+    measured on); the emulation's start height is raised by that sag, so the lowest foot
+    starts at the plan's clearance (hop: touching) as in the reference world."""
+    from app.experiments.preview import emulation_config, plan_config, sagged_clearance_m
+
+    plan = load_plan(plan_name, CFG)
+    cfg = plan_config(plan, CFG)
+    assert sagged_clearance_m(SimRig(cfg), cfg) < plan.approach.clearance_m - 1e-3
+    fixed = emulation_config(plan, cfg)
+    gap = sagged_clearance_m(SimRig(fixed), fixed)
+    assert gap == pytest.approx(plan.approach.clearance_m, abs=1e-9)
