@@ -111,14 +111,20 @@ class Astro:
         """Foot positions at the rest posture, in B [m] -> (n, 3)."""
         return np.array([self.limb_fk(i, self.q_rest_rad) for i in range(self.n_limbs)])
 
-    def parts(self) -> list[RigidPart]:
-        """Body and limb links at the rest posture as rigid parts in B."""
+    def parts(self, q_limbs_rad: np.ndarray | None = None) -> list[RigidPart]:
+        """Body and limb links as rigid parts in B, limbs at the rest posture or at
+        q_limbs_rad (3 n_limbs,) [rad] (limb 1 yaw, pitch, knee, limb 2, ...)."""
         cfg, limbs = self.cfg, self.cfg.limbs
         h = cfg.body_height_m
+        q_all = (
+            np.tile(self.q_rest_rad, self.n_limbs)
+            if q_limbs_rad is None
+            else np.asarray(q_limbs_rad, dtype=float)
+        ).reshape(self.n_limbs, 3)
         body_i = cylinder_inertia(cfg.body_mass_kg, cfg.body_radius_m, h)[[1, 2, 0]]
         parts = [RigidPart("body", cfg.body_mass_kg, np.array([0, 0, -h / 2]), np.diag(body_i))]
         for i in range(self.n_limbs):
-            frames = self.link_frames_B(i, self.q_rest_rad)
+            frames = self.link_frames_B(i, q_all[i])
             for j in range(3):
                 p, r = frames[j].p, frames[j].R
                 m, length = limbs.link_masses_kg[j], self.lengths_m[j]
@@ -172,3 +178,46 @@ def payload_parts(robot_cfg: RobotConfig) -> list[RigidPart]:
 def payload_properties(robot_cfg: RobotConfig) -> PayloadProperties:
     """Mass, com in B and inertia of everything below the sensor, at the rest posture."""
     return combine(payload_parts(robot_cfg))
+
+
+def limb_links_moment_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
+    r"""Sum of mass x com of every limb link in B at joint angles q_limbs_rad (3 n,) [kg m]
+    -> (3,). With :math:`u = (\cos a, \sin a, 0)`, :math:`a = \phi_i + q_0` and
+    :math:`e(\theta) = R_z(a) R_y(\theta) e_x = (u \cos\theta, -\sin\theta)`, the link
+    coms are :math:`h_i + u L_0/2`, :math:`h_i + u L_0 + e(q_1) L_1/2` and
+    :math:`h_i + u L_0 + e(q_1) L_1 + e(q_1 + q_2) L_2/2` (vectorized :meth:`Astro.parts`)."""
+    limbs = robot_cfg.limbs
+    n = limbs.count
+    q = np.asarray(q_limbs_rad, dtype=float).reshape(n, 3)
+    phi = 2.0 * np.pi * np.arange(n) / n
+    hip = np.column_stack(
+        [robot_cfg.body_radius_m * np.cos(phi), robot_cfg.body_radius_m * np.sin(phi),
+         np.full(n, -0.5 * robot_cfg.body_height_m)]
+    )  # fmt: skip
+    a = phi + q[:, 0]
+    u = np.column_stack([np.cos(a), np.sin(a), np.zeros(n)])
+
+    def e(theta: np.ndarray) -> np.ndarray:
+        return np.column_stack([u[:, :2] * np.cos(theta)[:, None], -np.sin(theta)])
+
+    l0, l1, l2 = limbs.link_lengths_m
+    m0, m1, m2 = limbs.link_masses_kg
+    knee = hip + u * l0 + e(q[:, 1]) * l1
+    coms = (
+        m0 * (hip + u * (l0 / 2))
+        + m1 * (hip + u * l0 + e(q[:, 1]) * (l1 / 2))
+        + m2 * (knee + e(q[:, 1] + q[:, 2]) * (l2 / 2))
+    )
+    return coms.sum(axis=0)
+
+
+def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
+    """How far ASTRO's centre of mass moves in B when its limbs go from the rest posture to
+    q_limbs_rad (3 n_limbs,) [rad] -> (3,) [m] (zero for the probe)."""
+    if robot_cfg.payload == "probe":
+        return np.zeros(3)
+    limbs = robot_cfg.limbs
+    mass = robot_cfg.body_mass_kg + limbs.count * sum(limbs.link_masses_kg)
+    rest = np.tile(np.radians(limbs.posture_deg), limbs.count)
+    moved = limb_links_moment_B(robot_cfg, q_limbs_rad) - limb_links_moment_B(robot_cfg, rest)
+    return moved / mass
