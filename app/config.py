@@ -540,6 +540,52 @@ class ExperimentConfig(_Model):
     """Run the true-microgravity reference world beside the emulation."""
 
 
+# --------------------------------------------------------------------------- link
+
+LIGHT_SECONDS_PER_AU = 499.005
+"""One-way light time over one astronomical unit [s]."""
+ASTEROID_LIGHT_TIME_S = 960.0
+"""One-way light time to an asteroid at touchdown [s]: 16 min, Hayabusa at Itokawa in
+November 2005 (~1.9 AU from Earth, 1.9 x 499 s); Hayabusa2 at Ryugu (2019, ~2.2 AU) and
+OSIRIS-REx at Bennu (2020, ~2.2 AU) saw 18-19 min."""
+LINK_PRESETS: dict[str, tuple[float, float, float]] = {
+    "lab": (0.0, 0.0, 0.0),
+    "leo": (0.25, 0.01, 0.0),
+    "asteroid": (ASTEROID_LIGHT_TIME_S, 0.05, 0.0),
+}
+"""(one-way delay [s], jitter [s], loss [-]) of the link presets; the asteroid's delay is
+scaled by ``link.asteroid_time_scale`` for a lab demo."""
+
+
+class LinkConfig(_Model):
+    preset: Literal["lab", "leo", "asteroid", "custom"] = "lab"
+    """The operator-to-robot link: 'lab' (none), 'leo' (0.25 s one way), 'asteroid' (the
+    light time of ASTEROID_LIGHT_TIME_S, scaled), or 'custom' (delay_s, jitter_s, loss)."""
+    asteroid_time_scale: Annotated[float, Field(ge=1e-4, le=1.0)] = 1.0 / 480.0
+    """Factor on the asteroid's light time for a lab demo [-]: 1/480 turns 960 s into 2 s
+    (1.0: the real 16 minutes)."""
+    delay_s: Annotated[float, Field(ge=0.0, le=3600.0)] = 0.0
+    """One-way delay when preset is 'custom' [s] (the shortest a packet can take)."""
+    jitter_s: Annotated[float, Field(ge=0.0, le=60.0)] = 0.0
+    """Extra delay per packet, uniform in [0, jitter_s], when preset is 'custom' [s]."""
+    loss: Annotated[float, Field(ge=0.0, le=0.9)] = 0.0
+    """Probability that a packet is lost, when preset is 'custom' [-]."""
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    """Seed of the link's delay and loss draws (a run is repeatable)."""
+    telemetry_hz: Annotated[float, Field(ge=1.0, le=1000.0)] = 50.0
+    """Telemetry packets per second sent back to the operator [Hz]."""
+
+    @property
+    def delay_jitter_loss(self) -> tuple[float, float, float]:
+        """(one-way delay [s], jitter [s], loss [-]) in force."""
+        if self.preset == "custom":
+            return (self.delay_s, self.jitter_s, self.loss)
+        delay, jitter, loss = LINK_PRESETS[self.preset]
+        if self.preset == "asteroid":
+            delay *= self.asteroid_time_scale
+        return (delay, jitter, loss)
+
+
 # --------------------------------------------------------------------------- root
 
 
@@ -582,6 +628,7 @@ class Config(_Model):
     hardware: HardwareConfig = HardwareConfig()
     experiment: ExperimentConfig = ExperimentConfig()
     console: ConsoleConfig = ConsoleConfig()
+    link: LinkConfig = LinkConfig()
 
     @model_validator(mode="after")
     def _reference_inertia_is_physical(self) -> Config:

@@ -147,3 +147,12 @@ console:
   allowed_origins: []         # browser origins besides the served host ("*": any)
   client_rate_hz: 50          # widget messages per second per client; the excess is dropped
   unlock_backoff_s: 1.0       # wait after a wrong token, doubling per failure
+
+link:                         # operator console -> robot, and telemetry back (mgemu execute)
+  preset: lab                 # lab (0 s) | leo (0.25 s) | asteroid (16 min light time, scaled) | custom
+  asteroid_time_scale: 0.0020833333333333333  # 1/480: Itokawa's 960 s one way -> 2 s in the lab
+  delay_s: 0.0                # custom: one-way delay [s]
+  jitter_s: 0.0               # custom: extra delay per packet, uniform in [0, jitter_s] [s]
+  loss: 0.0                   # custom: probability a packet is lost
+  seed: 0                     # seed of the delay and loss draws
+  telemetry_hz: 50            # telemetry packets per second back to the operator
