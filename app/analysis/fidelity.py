@@ -38,7 +38,8 @@ def error_series(emul: BodyArrays, ref: BodyArrays) -> tuple[np.ndarray, np.ndar
     return dp, dv
 
 
-def _rms_max(x: np.ndarray) -> tuple[float, float]:
+def rms_max(x: np.ndarray) -> tuple[float, float]:
+    """(RMS, max) of the finite entries of ``x`` ((NaN, NaN) when none)."""
     x = x[np.isfinite(x)]
     if x.size == 0:
         return math.nan, math.nan
@@ -73,8 +74,8 @@ def fidelity(
     """Compare the emulated body with the reference body over one run."""
     n_W = np.asarray(normal_W, dtype=float)
     dp, dv = error_series(emul, ref)
-    p_rms, p_max = _rms_max(dp)
-    v_rms, v_max = _rms_max(dv)
+    p_rms, p_max = rms_max(dp)
+    v_rms, v_max = rms_max(dv)
     le, lr = body_ledger(t_s, emul, n_W, mass_kg), body_ledger(t_s, ref, n_W, mass_kg)
     nan = math.nan
     e_err = t_err = ti_err = nan
