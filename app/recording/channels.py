@@ -29,6 +29,8 @@ chunk when the channel is registered: a reader can rebuild a channel whose recor
 damaged chunk (app.recording.scan)."""
 CONFIG_ATTACHMENT = "config.yaml"
 """Attachment with the same YAML (media type application/yaml)."""
+PLAN_ATTACHMENT = "plan.yaml"
+"""Attachment of an executed plan's YAML, as the operator gave it (application/yaml)."""
 
 ARM_JOINTS = ("S1", "S2", "S3", "E1", "E2", "W1", "W2")
 """PA10-7C joint names, base to flange."""
@@ -57,10 +59,21 @@ TOPICS: dict[str, str] = {
     "/events": "mgemu.Event",
     "/log": "foxglove.Log",
     "/parameters": "mgemu.Parameters",
+    "/preview/predicted/emulation": "mgemu.PlanSample",
+    "/preview/predicted/reference": "mgemu.PlanSample",
+    "/preview/error": "mgemu.PlanError",
+    "/preview/link": "mgemu.LinkPacket",
+    "/preview/verdict": "mgemu.PlanVerdict",
+    "/preview/comparison": "mgemu.PlanComparison",
 }
 """Every topic the recorder writes, with its schema name."""
 
-CYCLE_TOPICS = tuple(t for t in TOPICS if t not in ("/events", "/log", "/parameters"))
+PREVIEW_TOPICS = tuple(t for t in TOPICS if t.startswith("/preview/"))
+"""A plan's execution (issue 13): its predicted motion per world, the running error, the
+link's packets, the verdicts (preview and re-evaluated) and the final comparison."""
+CYCLE_TOPICS = tuple(
+    t for t in TOPICS if t not in ("/events", "/log", "/parameters", *PREVIEW_TOPICS)
+)
 """Topics written from a CycleRecord (``decimate`` may thin out all but the backbone)."""
 BACKBONE_TOPIC = "/controller/state"
 """Written every cycle, never decimated: the reader aligns the other cycle topics on it."""

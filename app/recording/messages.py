@@ -23,6 +23,13 @@ from app.config import Config
 from app.errors import RecordingError
 from app.maths.rotations import quat_mul, quat_to_matrix
 from app.recording import channels as ch
+from app.types.execution import (
+    LinkRecord,
+    PlanComparisonRecord,
+    PlanError,
+    PlanSample,
+    PlanVerdict,
+)
 from app.types.telemetry import BodyTruth, CycleRecord, Event
 
 Msg = dict[str, Any]
@@ -248,3 +255,58 @@ def log_message(ev: Event, ts: Msg) -> Msg:
 def params_message(t_s: float, params: dict[str, Any], ts: Msg) -> Msg:
     """mgemu.Parameters."""
     return {"timestamp": ts, "t_s": t_s, "params": dict(params)}
+
+
+PreviewItem = PlanSample | PlanError | LinkRecord | PlanVerdict | PlanComparisonRecord
+"""A record of a plan's execution (the ``/preview/*`` channels)."""
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def preview_message(item: PreviewItem, ts: Msg) -> tuple[str, Msg]:
+    """(topic, message) of one ``/preview/*`` record."""
+    head: Msg = {"timestamp": ts, "t_s": item.t_s}
+    if isinstance(item, PlanSample):
+        body = {
+            "world": item.world,
+            "t_plan_s": item.t_plan_s,
+            "p_B_W": _l(item.p_B_W),
+            "quat_W_B": _l(item.quat_W_B),
+            "v_B_W": _l(item.v_B_W),
+            "w_B_W": _l(item.w_B_W),
+        }
+        return f"/preview/predicted/{item.world}", head | body
+    if isinstance(item, PlanError):
+        body = {
+            "t_plan_s": item.t_plan_s,
+            "position_error_m": _finite_or_none(item.position_error_m),
+            "attitude_error_rad": _finite_or_none(item.attitude_error_rad),
+            "velocity_error_m_s": _finite_or_none(item.velocity_error_m_s),
+            "angular_velocity_error_rad_s": _finite_or_none(item.angular_velocity_error_rad_s),
+        }
+        return "/preview/error", head | body
+    if isinstance(item, LinkRecord):
+        body = {
+            "direction": item.direction,
+            "kind": item.kind,
+            "step": item.step,
+            "status": item.status,
+            "sent_s": item.sent_s,
+            "delay_s": _finite_or_none(item.delay_s),
+        }
+        return "/preview/link", head | body
+    if isinstance(item, PlanVerdict):
+        body = {"source": item.source, "verdict": item.verdict, "checks": list(item.checks)}
+        return "/preview/verdict", head | body
+    if isinstance(item, PlanComparisonRecord):
+        body = {
+            "plan": item.plan,
+            "status": item.status,
+            "link": dict(item.link),
+            "comparison": dict(item.comparison),
+            "extra": dict(item.extra),
+        }
+        return "/preview/comparison", head | body
+    raise RecordingError(f"not a /preview record: {type(item).__name__}")

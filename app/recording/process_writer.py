@@ -38,8 +38,10 @@ import numpy as np
 
 from app.errors import RecordingError
 from app.recording import ring as rg
+from app.recording.messages import PreviewItem
 from app.recording.process_child import child_main
 from app.recording.sink import LogSpec
+from app.types.execution import Attachment
 from app.types.results import LogState
 from app.types.telemetry import CycleRecord, Event
 
@@ -231,6 +233,13 @@ class ProcessRecorder:
         seq = self._next_seq()
         if seq is not None:
             self._q.put(("item", seq, (t_s, dict(params))))
+
+    def write_preview(self, item: PreviewItem | Attachment) -> None:
+        """Send a ``/preview/*`` record or an attachment (e.g. the plan YAML) to the child
+        (never blocks)."""
+        seq = self._next_seq()
+        if seq is not None:
+            self._q.put(("item", seq, item))
 
     def _written_t_s(self) -> float:
         """Sample time of the last cycle the child wrote (before its first: the first

@@ -25,6 +25,7 @@ from app.errors import RecordingError
 from app.recording import channels as ch
 from app.recording import messages as msgs
 from app.recording.codec import encode
+from app.types.execution import Attachment
 from app.types.telemetry import CycleRecord, Event
 
 DEFAULT_DECIMATE: dict[str, int] = {}
@@ -79,7 +80,8 @@ def _session_metadata(rig: str, experiment: str, extra: dict[str, str]) -> dict[
 
 
 Item = Any
-"""A record for the sink: a CycleRecord, an Event or a (t_s [s], parameters) pair."""
+"""A record for the sink: a CycleRecord, an Event, a (t_s [s], parameters) pair, a
+``/preview/*`` record (app.recording.messages.PreviewItem) or an Attachment."""
 
 
 @dataclass(frozen=True)
@@ -161,9 +163,17 @@ class LogSink:
             self._set_t0(spec.t0_s)
 
     def write(self, item: Item) -> None:
-        """Write one record: a CycleRecord, an Event or a (t_s, parameters) pair."""
+        """Write one record: a CycleRecord, an Event, a (t_s, parameters) pair, a
+        ``/preview/*`` record or an Attachment."""
         if isinstance(item, CycleRecord):
             self._write_cycle(item)
+        elif isinstance(item, msgs.PreviewItem):
+            ns = self._time_ns(item.t_s)
+            topic, msg = msgs.preview_message(item, msgs.stamp(ns))
+            self._emit(topic, ns, msg)
+        elif isinstance(item, Attachment):
+            ns = self._time_ns(item.t_s)
+            self._mcap.add_attachment(ns, ns, item.name, item.media_type, item.data)
         elif isinstance(item, Event):
             ns = self._time_ns(item.t_s)
             ts = msgs.stamp(ns)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from app.types.telemetry import BodyTruth, CycleRecord, Event
@@ -68,4 +70,41 @@ def params() -> list[tuple[float, dict[str, object]]]:
     return [
         (0.0, {"m": [6.0, 6.0, 6.0, 0.3, 0.3, 0.3], "K": [0.0] * 6, "gravity_m_s2": 9.8e-6}),
         (0.015, {"C": [1.5, 1.5, 1.5, 0.1, 0.1, 0.1], "tilt_deg": 10.0}),
+    ]
+
+
+def preview_items() -> list[Any]:
+    """One record of every /preview/* channel (both predicted worlds), and a plan attachment."""
+    from app.types.execution import (
+        Attachment,
+        LinkRecord,
+        PlanComparisonRecord,
+        PlanError,
+        PlanSample,
+        PlanVerdict,
+    )
+
+    check = {
+        "name": "escape velocity",
+        "passed": True,
+        "value": 0.01,
+        "limit": 0.17,
+        "unit": "m/s",
+        "reason": "rebound 0.01 m/s < 0.17 m/s",
+        "world": "reference",
+    }
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    return [
+        Attachment("plan.yaml", "application/yaml", b"name: p\n", 0.0),
+        *(
+            PlanSample(w, 0.001, 0.001, np.ones(3), q, np.zeros(3), np.zeros(3))
+            for w in ("emulation", "reference")
+        ),
+        PlanError(0.002, 0.002, 1e-3, 2e-3, float("nan"), 0.0),
+        LinkRecord(0.0, "uplink", "step", 0, "arrived", 0.0, 0.25),
+        LinkRecord(0.0, "uplink", "step", 1, "lost", 0.0, None),
+        PlanVerdict(0.0, "preview", "go", (check,)),
+        PlanComparisonRecord(
+            0.003, "p", {"delay_s": 0.25, "jitter_s": 0.0, "loss": 0.0}, {"samples": 3}, "completed"
+        ),
     ]

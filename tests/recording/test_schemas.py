@@ -28,6 +28,8 @@ def log_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
             rec.write_event(ev)
         for t_s, p in synth.params():
             rec.write_params(t_s, p)
+        for item in synth.preview_items():
+            rec.write_preview(item)
         for r in synth.cycles(9, seed=3):  # experiment time from -4 ms (settle/launch)
             rec.write_cycle(dataclasses.replace(r, t_s=r.t_s - 0.004))
     return path
