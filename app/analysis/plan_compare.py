@@ -138,6 +138,26 @@ def error_series(pred: Track, exe: Track) -> tuple[Track, dict[str, np.ndarray]]
     return p, errors
 
 
+def errors_at(
+    pred: Track,
+    t_s: float,
+    p_B_W: np.ndarray,
+    quat_W_B: np.ndarray,
+    v_B_W: np.ndarray,
+    w_B_W: np.ndarray,
+) -> tuple[float, float, float, float]:
+    """The four errors of one executed sample at plan time ``t_s`` against the prediction
+    there: (position [m], attitude [rad], velocity [m/s], angular velocity [rad/s])."""
+    p = _interp(np.array([t_s]), pred)
+    e = Track(p.t_s, p_B_W[None], quat_W_B[None], v_B_W[None], w_B_W[None])
+    return (
+        float(np.linalg.norm(e.p_B_W - p.p_B_W)),
+        float(attitude_error_rad(p.quat_W_B, e.quat_W_B)[0]),
+        float(np.linalg.norm(e.v_B_W - p.v_B_W)),
+        float(np.linalg.norm(e.w_B_W - p.w_B_W)),
+    )
+
+
 def _event(pred_s: float | None, exe_s: float | None) -> EventError:
     err = None if pred_s is None or exe_s is None else exe_s - pred_s
     return EventError(pred_s, exe_s, err)

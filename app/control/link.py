@@ -132,20 +132,26 @@ class ArrivalClock:
     robot when its packet arrives, at robot time a_k, and its part of the schedule is
     evaluated from there:
 
-        tau(t) = t_start_k + min(t - a_k, duration_k)   for the active step k,
+        tau(t) = clip(t - shift_k, t_start_k, t_start_k + duration_k),
+        shift_k = a_k - t_start_k   (rounded to ``quantum_s``, the robot's cycle),
 
-    the active step being the highest-numbered one that has arrived. A step that arrives
+    for the active step k, the highest-numbered one that has arrived. A step that arrives
     after a later one is stale and ignored (it would run the plan backwards); a lost step
     is never run, and the robot holds the previous step's end until the next one arrives.
     With a constant delay and steps sent at their plan times, a_k - a_0 = t_start_k - t_start_0,
     so tau(t) = t_start_0 + (t - a_0): the plan runs as previewed, shifted by the delay.
+    Rounding the shifts to the control cycle keeps a delay-free run's plan time exactly
+    the session time (not off by the float error of summed cycles).
     """
 
-    def __init__(self, t_start_s: list[float], duration_s: list[float]) -> None:
+    def __init__(
+        self, t_start_s: list[float], duration_s: list[float], quantum_s: float = 0.0
+    ) -> None:
         if len(t_start_s) != len(duration_s):
             raise ControllerError(
                 f"{len(t_start_s)} step start times for {len(duration_s)} step durations"
             )
+        self.quantum_s = float(quantum_s)
         self.t_start_s = [float(t) for t in t_start_s]
         self.duration_s = [float(d) for d in duration_s]
         self.arrived_s: list[float | None] = [None] * len(t_start_s)
@@ -179,7 +185,11 @@ class ArrivalClock:
             return None
         a = self.arrived_s[k]
         assert a is not None
-        return self.t_start_s[k] + min(max(t_s - a, 0.0), self.duration_s[k])
+        t0 = self.t_start_s[k]
+        shift = a - t0
+        if self.quantum_s > 0.0:
+            shift = round(shift / self.quantum_s) * self.quantum_s
+        return min(max(t_s - shift, t0), t0 + self.duration_s[k])
 
     def finished(self, t_s: float) -> bool:
         """The last step arrived and ran to its end by ``t_s`` [s]."""

@@ -123,9 +123,13 @@ class Session:
     def start(self) -> None:
         """Build the world and run at once (IDLE -> ARMED -> RUNNING): headless runs."""
         self.build()
+        self.go()
+
+    def go(self, who: str = "") -> None:
+        """Run a built world (IDLE -> ARMED -> RUNNING), e.g. when a plan's begin arrives."""
         sup = self.controller.safety
-        sup.arm(self.t_s)
-        sup.start(self.t_s)
+        sup.arm(self.t_s, who)
+        sup.start(self.t_s, who)
         self.drain_safety_events()
 
     def hold_check(self) -> bool:

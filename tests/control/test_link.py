@@ -145,3 +145,14 @@ def test_a_late_step_holds_the_previous_end_and_stale_steps_are_ignored() -> Non
     assert clock.stale == [1] and clock.arrived_s[1] is None
     assert clock.plan_time_s(2.1) == pytest.approx(2.5)
     assert not clock.arrive(2, 2.2)  # a repeat
+
+
+def test_a_delay_free_plan_time_is_the_session_time_exactly() -> None:
+    """Arrivals off the cycle grid by float error: with the cycle as quantum, the plan time
+    is the robot's time itself (bit for bit), as in the preview."""
+    clock = ArrivalClock([0.0, 0.4], [0.4, 9.6], quantum_s=0.001)
+    clock.arrive(0, 1.1e-16)
+    t = -0.7 + 710 * 0.001
+    assert clock.plan_time_s(t) == t
+    clock.arrive(1, 0.40000000000000013)
+    assert clock.plan_time_s(0.5) == 0.5
