@@ -12,6 +12,7 @@
     mgemu find-landing astro_landing --vary approach_velocity=0.02:0.3 \
         --vary pitch_deg=-20:20 --out DIR [--engine ray] [--samples N]
     mgemu report DIR            (a find-landing result directory)
+    mgemu execute soft_landing [--link lab|leo|asteroid] [--out F.mcap] [--json]
     mgemu list
 
 A user mistake (bad config value, unknown experiment, unreadable file) prints one clear
@@ -370,6 +371,40 @@ def cmd_check_bridge(args: argparse.Namespace) -> int:
     return 1 if any(r.outcome == "FAIL" for r in results) else 0
 
 
+NO_GO_EXIT = 4
+"""Exit status of ``mgemu execute`` when the plan's preview is a no-go."""
+
+
+def cmd_execute(args: argparse.Namespace) -> int:
+    from app.experiments.execute import NoGo, execute_plan, format_outcome
+    from app.experiments.plans import load_plan, plan_path
+
+    values = {"link.preset": args.link} if args.link else {}
+    cfg = config_mod.load(None, args.set, values=values)
+    path = plan_path(args.plan)
+    plan = load_plan(path, cfg)
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out) if args.out else Path("runs") / f"execute-{plan.name}-{stamp}.mcap"
+    progress = None if args.json or args.quiet else _progress_bar(plan.name)
+    try:
+        outcome, preview, log_state = execute_plan(plan, path.read_text(), cfg, out, None, progress)
+    except NoGo as exc:
+        if args.json:
+            print(json.dumps({"executed": False, "preview": exc.preview.summary()}))
+        print(f"error: {exc}", file=sys.stderr)
+        return NO_GO_EXIT
+    if args.json:
+        doc = {"executed": True, **to_builtins(outcome), "preview": preview.summary()}
+        doc["log"] = to_builtins(log_state)
+        print(json.dumps(doc))
+    else:
+        print(format_outcome(outcome))
+        if log_state is not None:
+            state = "" if log_state.complete else f" (incomplete: {log_state.reason})"
+            print(f"session log: {log_state.path}{state}")
+    return 0 if outcome.status == "completed" else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mgemu", description=__doc__.split("\n\n")[0])
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -482,6 +517,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cb.add_argument("--json", action="store_true", help="print the results as JSON")
     cb.set_defaults(func=cmd_check_bridge)
+
+    ex = sub.add_parser(
+        "execute",
+        help="preview a plan, then execute it on the simulated testbed through a link: "
+        "predicted vs executed (exit 4 on a no-go)",
+    )
+    ex.add_argument("plan", help="plan name (soft_landing, hop, hop_escape, reach) or a YAML file")
+    ex.add_argument(
+        "--link",
+        choices=["lab", "leo", "asteroid", "custom"],
+        help="link preset: lab 0 s, leo 0.25 s, asteroid 2 s (Itokawa's 16 min light time "
+        "x 1/480), custom (link.delay_s, link.jitter_s, link.loss); default link.preset",
+    )
+    with_set(ex)
+    ex.add_argument("--out", help="session log (.mcap); default runs/execute-PLAN-TIME.mcap")
+    ex.add_argument("--json", action="store_true", help="print one JSON object")
+    ex.add_argument("--quiet", action="store_true", help="no progress bar")
+    ex.set_defaults(func=cmd_execute)
 
     ls = sub.add_parser("list", help="list the experiment presets")
     ls.set_defaults(func=cmd_list)

@@ -186,10 +186,20 @@ class ArrivalClock:
         a = self.arrived_s[k]
         assert a is not None
         t0 = self.t_start_s[k]
-        shift = a - t0
+        shift = self.shift_s(k)
+        assert shift is not None
+        return min(max(t_s - shift, t0), t0 + self.duration_s[k])
+
+    def shift_s(self, step: int) -> float | None:
+        """How late step ``step`` started against its plan time, a_k - t_start_k rounded
+        to ``quantum_s`` [s] (None: it never arrived, or was stale)."""
+        a = self.arrived_s[step]
+        if a is None:
+            return None
+        shift = a - self.t_start_s[step]
         if self.quantum_s > 0.0:
             shift = round(shift / self.quantum_s) * self.quantum_s
-        return min(max(t_s - shift, t0), t0 + self.duration_s[k])
+        return shift
 
     def finished(self, t_s: float) -> bool:
         """The last step arrived and ran to its end by ``t_s`` [s]."""

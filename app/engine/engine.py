@@ -21,6 +21,7 @@ from app.config import Config, to_yaml
 from app.engine.impact_tracker import ImpactTracker
 from app.engine.loop import PeriodStats
 from app.engine.messages import Command, ControlParams, Reply, Samples, Snapshot
+from app.engine.plan_run import PlanRun, PlanSupport, preview_key
 from app.engine.session import Session
 from app.errors import ConfigError, EmulatorError
 from app.model.mjcf import n_feet as mjcf_n_feet
@@ -53,7 +54,18 @@ def who_of(payload: dict[str, Any]) -> str:
 class Engine:
     """A session the operator can start, pause, reset, e-stop and re-parameterize."""
 
-    def __init__(self, cfg: Config, log_dir: Path, record: bool = True) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        log_dir: Path,
+        record: bool = True,
+        plan_support: PlanSupport | None = None,
+    ) -> None:
+        """plan_support: what executing a plan needs from the experiments floor
+        (app.experiments.execute.PLAN_SUPPORT); None: plans are refused."""
+        self.plan_support = plan_support
+        self.plan_run: PlanRun | None = None
+        """The plan being executed, or the last one (its outcome), until the next Reset."""
         self.base_cfg = cfg
         self.cfg = cfg
         self.log_dir = Path(log_dir)
@@ -117,6 +129,10 @@ class Engine:
     def reset(self, who: str = "") -> None:
         """Rebuild the world at the experiment's start state: safety IDLE, the arm holds."""
         old: Session | None = getattr(self, "session", None)
+        pr: PlanRun | None = getattr(self, "plan_run", None)
+        if pr is not None and pr.active:
+            pr.finish(f"aborted: reset by {who or 'the operator'}")
+        self.plan_run = None
         if old is not None:
             if not old.done:
                 old.finish(f"reset by {who or 'the operator'}")  # the log records why
@@ -186,6 +202,10 @@ class Engine:
         if cmd.kind in ("log", "shutdown"):
             return
         data: dict[str, Any] = {k: v for k, v in cmd.payload.items() if k not in ("role",)}
+        if cmd.kind == "execute":  # the plan by name (its YAML is attached to the log)
+            plan = data.pop("plan", None)
+            data = {k: v for k, v in data.items() if k not in ("preview", "plan_yaml")}
+            data["plan"] = getattr(plan, "name", "?")
         data |= {"action": cmd.kind, "who": who, "ok": ok}
         text = f"{cmd.kind}{'' if ok else ' refused'} by {who}"
         self.session.log_event("operator", text + (f": {message}" if message else ""), **data)
@@ -353,29 +373,94 @@ class Engine:
     def _cmd_shutdown(self, _: dict) -> str:
         return "shutting down"
 
+    # ------------------------------------------------------------------ plans
+
+    def _cmd_execute(self, p: dict) -> str:
+        """Execute a previewed plan through the link: payload {"plan": Plan, "plan_yaml":
+        str, "preview": PreviewResult, "key": preview_key of the parameters it ran with}.
+        The world is rebuilt in the plan's configuration; the run starts when begin
+        arrives."""
+        if self.plan_support is None:
+            raise EmulatorError("this engine was started without plan support: plans refused")
+        if self.plan_run is not None and self.plan_run.active:
+            raise EmulatorError(f"plan {self.plan_run.plan.name!r} is running: Abort it first")
+        if self.state == "FAULT":
+            raise EmulatorError("safety FAULT: acknowledge and Reset before executing a plan")
+        if not self.session.rig.simulated or self.cfg.rig == "kinematic":
+            raise EmulatorError(f"limb motion is not supported on the {self.cfg.rig!r} rig")
+        plan, preview, text = p["plan"], p["preview"], str(p["plan_yaml"])
+        if preview.verdict != "go" or preview.plan != plan.name:
+            raise EmulatorError(f"plan {plan.name!r} has no passing preview: not executed")
+        c = self._control_params()
+        if p.get("key") != preview_key(text, c.m, c.K, c.C, c.tilt_deg, c.friction):
+            raise EmulatorError("the parameters changed since the preview: preview again")
+        self.cfg = self.plan_support.config(plan, self.cfg)
+        self.reset(who_of(p))
+        run = PlanRun(plan, text, preview, self.session, self.plan_support.evaluate)
+        run.write_header()
+        self.plan_run = run
+        delay = run.params.delay_s
+        return f"plan {plan.name} sent; its begin command reaches the robot in {delay:.3g} s"
+
+    def _cmd_abort(self, p: dict) -> str:
+        """Stop the plan now (the lab's own stop: not through the link), hold the robot
+        (pause: the arm holds, the limbs keep their targets), log why."""
+        run = self.plan_run
+        if run is None or not run.active:
+            raise EmulatorError("no plan is running")
+        why = str(p.get("why") or "operator abort")
+        run.finish(f"aborted: {why} ({who_of(p)})")
+        if self.state == "RUNNING":
+            self._cmd_pause({**p, "reason": f"plan {run.plan.name} aborted: {why}"})
+        return f"plan {run.plan.name} aborted: {why}; the robot holds"
+
+    def _plan_cycle_end(self, run: PlanRun | None, done: str | None) -> None:
+        """End of a cycle of a plan run: its link clock moves on; it finishes when the
+        session is done or faulted."""
+        if run is None:
+            return
+        if done is None and self.state == "FAULT":
+            done = f"faulted: {self.session.controller.safety.reason}"
+        if done is not None and run.begun and run.active:
+            run.finish(done)
+            self.session.log_event("plan", f"plan {run.plan.name} {done}")
+            self._collect_events()
+        run.advance()
+
     # ------------------------------------------------------------------ stepping
 
     def tick(self) -> bool:
         """One control cycle: a step of the world if RUNNING, else a hold cycle (checks
         run, the arm holds or stays stopped). Returns whether the world moved."""
         s = self.session
+        pr = self.plan_run if self.plan_run is not None and self.plan_run.active else None
+        if pr is not None and pr.link_tick():  # the plan's begin arrived: the run starts
+            self.handle(Command("start", {"role": "plan link"}))
         try:
             if not self.running:
                 s.hold_check()
                 self._enter_stop()
+                self._plan_cycle_end(pr, None)
                 return False
             if s.done:
                 s.finish()
                 self._enter_stop()
+                self._plan_cycle_end(pr, "completed")
                 return False
+            if pr is not None:
+                pr.apply_targets()
             rec = s.step()
         except EmulatorError as exc:  # e.g. the simulation diverged: stop safely, say why
             s.rig.arm.stop()
             s.controller.safety.fault(s.t_s, str(exc))
             s.drain_safety_events()
             self._enter_stop()
+            self._plan_cycle_end(pr, None)
             return False
         self._enter_stop()
+        if pr is not None:
+            pr.after_step(rec)
+        self._plan_cycle_end(pr, None)
         self.last = rec
         if s.cycle % SAMPLE_EVERY == 0:
             ref_v = rec.reference.vcom_W if rec.reference is not None else np.full(3, np.nan)
@@ -447,6 +532,7 @@ class Engine:
             loop_stats=loop_stats,
             safety_acknowledged=s.controller.safety.acknowledged,
             events=self._snapshot_events(),
+            plan=self.plan_run.status() if self.plan_run is not None else None,
         )
 
     def _control_params(self) -> ControlParams:

@@ -14,6 +14,7 @@ from typing import Any, Literal
 import numpy as np
 
 from app.engine.loop import PeriodStats
+from app.engine.plan_run import PlanStatus
 from app.types.results import LiveImpact
 
 CommandKind = Literal[
@@ -29,6 +30,9 @@ CommandKind = Literal[
     "set_pacing",  # payload: {"pacing": "realtime" | "free"}
     "record",  # payload: {"on": bool}
     "log",  # payload: {"kind": str, "message": str, ...}: a console notice for the log
+    "execute",  # payload: {"plan": Plan, "plan_yaml": str, "preview": PreviewResult,
+    #           "key": str}: a plan with a passing preview, through the link
+    "abort",  # payload: {"why": str}: stop the plan, hold the robot
     "shutdown",
 ]
 
@@ -147,3 +151,5 @@ class Snapshot:
     """In FAULT: the operator acknowledged it (Reset allowed)."""
     events: list[dict[str, Any]] = field(default_factory=list)
     """The newest session events, oldest first: {"t_s", "kind", "message"[, "who"]}."""
+    plan: PlanStatus | None = None
+    """The plan being executed (or the last one, with its outcome), None before any."""

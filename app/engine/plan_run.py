@@ -24,9 +24,10 @@ checks on the executed motion, from the experiments floor) and writes the compar
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import msgspec
 import numpy as np
@@ -80,6 +81,52 @@ class ExecutedEvaluation(msgspec.Struct, frozen=True):
 
 Evaluator = Callable[["PlanRun"], ExecutedEvaluation]
 """Evaluates a finished run (app.experiments.execute.evaluate_executed)."""
+
+
+class PlanSupport(Protocol):
+    """What the engine needs from the experiments floor to execute plans (given at
+    construction: app.experiments.execute.PLAN_SUPPORT)."""
+
+    def config(self, plan: Plan, cfg: Config) -> Config:
+        """The session configuration the plan runs in (its preview's), on cfg's rig."""
+        ...
+
+    def evaluate(self, run: PlanRun) -> ExecutedEvaluation:
+        """The preview's events and checks on the executed motion."""
+        ...
+
+
+def preview_key(plan_yaml: str, m: Any, K: Any, C: Any, tilt_deg: float, friction: float) -> str:
+    """What a preview is valid for: the plan text and the operator's parameters (the
+    plan sets gravity and the approach itself). A changed value gives another key."""
+    text = plan_yaml + repr([list(map(float, v)) for v in (m, K, C)]) + repr((tilt_deg, friction))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class PlanStatus:
+    """A plan's execution as the console shows it (in every snapshot while one exists)."""
+
+    plan: str
+    state: str
+    """'waiting' (begin in flight), 'running', 'completed', 'aborted', 'faulted', 'lost'."""
+    link: dict[str, float]
+    t_link_s: float
+    """Time since the operator sent begin [s]."""
+    t_plan_s: float | None
+    """Plan time the robot runs [s] (None before its first step)."""
+    step: int
+    """Active step (-1 before the first)."""
+    n_steps: int
+    live: Telemetry | None
+    """The robot's newest state (undelayed)."""
+    delayed: Telemetry | None
+    """The newest state the operator has received (one downlink delay old)."""
+    executed: np.ndarray
+    """(n, 4) t [s], z [m], v_z [m/s], position error [m], every SERIES_DT_S."""
+    predicted: np.ndarray
+    """(k, 3) t [s], z [m], v_z [m/s] of the compared prediction."""
+    outcome: PlanOutcome | None
 
 
 class PlanOutcome(msgspec.Struct, frozen=True):
@@ -280,6 +327,7 @@ class PlanRun:
             raise EmulatorError(
                 f"plan {self.plan.name!r}: limb motion is not supported on the {s.cfg.rig!r} rig"
             )
+        s.controller.set_limb_posture(q)  # the payload's CoM follows the commanded posture
         if s.reference is not None:
             s.reference.set_limb_targets(q)
         self.targets.append(q)
@@ -307,6 +355,24 @@ class PlanRun:
         if self._n % ERROR_EVERY == 0 and self.recorder is not None:
             self.recorder.write_preview(PlanError(t, t, *err))
 
+    def status(self) -> PlanStatus:
+        """For the console."""
+        pred = self.predicted[self.compare_world]
+        return PlanStatus(
+            plan=self.plan.name,
+            state=self.state,
+            link=link_dict(self.params),
+            t_link_s=self.t_link_s,
+            t_plan_s=self.plan_time_s(),
+            step=self.clock.active,
+            n_steps=len(self.plan.steps),
+            live=self.live,
+            delayed=self.delayed,
+            executed=np.array(self.series).reshape(-1, 4),
+            predicted=np.stack([pred.t_s, pred.p_B_W[:, 2], pred.v_B_W[:, 2]], axis=1),
+            outcome=self.outcome,
+        )
+
     def advance(self) -> None:
         """End of a cycle: the link's clock moves on by dt."""
         self.t_link_s += self.session.dt
@@ -315,10 +381,7 @@ class PlanRun:
 
     def step_start_delay_s(self) -> list[float | None]:
         """Per step: session time it started minus its plan time [s] (None: never ran)."""
-        return [
-            None if a is None else a - t0
-            for a, t0 in zip(self.clock.arrived_s, self.clock.t_start_s, strict=True)
-        ]
+        return [self.clock.shift_s(k) for k in range(len(self.plan.steps))]
 
     def finish(self, status: str) -> PlanOutcome:
         """Evaluate the executed motion against the preview; write the comparison."""

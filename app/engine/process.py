@@ -28,7 +28,13 @@ log = logging.getLogger(__name__)
 
 
 def engine_main(
-    cfg_yaml: str, log_dir: str, cmd_q: Any, snap_q: Any, reply_q: Any, logs_q: Any
+    cfg_yaml: str,
+    log_dir: str,
+    cmd_q: Any,
+    snap_q: Any,
+    reply_q: Any,
+    logs_q: Any,
+    plan_support: Any = None,
 ) -> None:
     """Entry point of the engine process: commands, one cycle, snapshots, repeat."""
     from app.engine.engine import Engine
@@ -36,7 +42,7 @@ def engine_main(
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console process handles Ctrl-C
     pin_to_engine_cpu()  # a core of its own: console, browsers, recorder stay on the others
     cfg = validate(yaml.safe_load(cfg_yaml))
-    engine = Engine(cfg, Path(log_dir))
+    engine = Engine(cfg, Path(log_dir), plan_support=plan_support)
     # The cyclic garbage collector pauses for milliseconds at random cycles; the loop's
     # per-cycle objects hold no reference cycles, so it is frozen here and run on resets.
     gc.collect()
@@ -101,8 +107,11 @@ def engine_main(
 class EngineHandle:
     """The console's handle on the engine process."""
 
-    def __init__(self, cfg: Config, log_dir: Path) -> None:
+    def __init__(self, cfg: Config, log_dir: Path, plan_support: Any = None) -> None:
+        """plan_support: app.experiments.execute.PLAN_SUPPORT to let the engine execute
+        plans (picklable: it crosses into the engine process)."""
         self.cfg = cfg
+        self.plan_support = plan_support
         self.log_dir = Path(log_dir)
         ctx = mp.get_context("spawn")
         self._ctx = ctx
@@ -125,6 +134,7 @@ class EngineHandle:
                 self._snap_q,
                 self._reply_q,
                 self._logs_q,
+                self.plan_support,
             ),
             name="mgemu-engine",
             # Not daemonic: the engine starts children of its own (the MCAP writer, the fake

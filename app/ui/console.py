@@ -36,6 +36,7 @@ from app.ui.commands import CommandSender
 from app.ui.controls import ControlPanel
 from app.ui.downloads import RECORDING_MARK, Downloads
 from app.ui.gate import RateLimiter, UnlockThrottle, origin_allowed
+from app.ui.plan_panel import PlanDesk, PlanPanel
 from app.ui.plot_buffer import RollingWindow
 from app.ui.plots import LivePlots
 from app.ui.roles import Roles, TokenChoice, resolve_token
@@ -78,7 +79,9 @@ class ConsoleServer:
         self.operator_pool = ThreadPoolExecutor(1, thread_name_prefix="console-operator")
         """Operator actions run here, one at a time, behind no viewer's traffic."""
         self.panels: dict[int, ControlPanel] = {}
+        self.plan_panels: dict[int, PlanPanel] = {}
         self._panels_lock = threading.Lock()
+        self.model = model
         self._snap: Snapshot | None = None
         self._params: ControlParams = _config_params(cfg)
         self._operator_lost: tuple[int, float] | None = None
@@ -89,6 +92,7 @@ class ConsoleServer:
         self.status_md = server.gui.add_markdown("Waiting for the engine…", order=0.02)
         self.safety = SafetyPanel(server, self, self.operator_pool)
         self.scene = TestbedScene(server, model)
+        self.plan_desk = PlanDesk(self)
         panel = server.gui.add_panel()
         with panel.add_tab("Live plots", viser.Icon.CHART_LINE):
             self.plots = LivePlots(server.gui, self.window)
@@ -117,6 +121,7 @@ class ConsoleServer:
         self._stop.set()
         self._thread.join(timeout=2.0)
         self.operator_pool.shutdown(wait=False, cancel_futures=True)
+        self.plan_desk.close()
         self.server.stop()
 
     # ---------------------------------------------------------------- ConsoleContext
@@ -216,8 +221,10 @@ class ConsoleServer:
         client.camera.position = (1.9, -1.3, 1.1)
         client.camera.look_at = (0.6, 0.0, 0.35)
         panel = ControlPanel(client, self, order=0.0)
+        plan_panel = PlanPanel(client, self, self.plan_desk, self.model, order=0.15)
         with self._panels_lock:
             self.panels[client.client_id] = panel
+            self.plan_panels[client.client_id] = plan_panel
 
     def _origin_ok(self, client_id: int) -> bool:
         """Check the websocket's Origin against its Host and console.allowed_origins;
@@ -245,6 +252,7 @@ class ConsoleServer:
         cid = client.client_id
         with self._panels_lock:
             self.panels.pop(cid, None)
+            self.plan_panels.pop(cid, None)
         self.gate.forget(cid)
         if self.roles.release(cid):
             self._operator_lost = (cid, time.monotonic())
@@ -298,8 +306,11 @@ class ConsoleServer:
             if not r.reply.ok:
                 with self._panels_lock:
                     panel = self.panels.get(r.client_id)
+                    plan_panel = self.plan_panels.get(r.client_id)
                 if panel is not None:
                     panel.refuse(r.reply.message or f"{r.command.kind} refused")
+                if plan_panel is not None and r.command.kind in ("execute", "abort"):
+                    plan_panel.say(f"**Refused:** {r.reply.message}")
 
     def _update_status(self) -> None:
         operator = self.roles.operator_id
@@ -310,6 +321,10 @@ class ConsoleServer:
             self.events_md.content = event_log(self._snap.events)
         for p in self._panel_list():
             p.refresh()
+        with self._panels_lock:
+            plan_panels = list(self.plan_panels.values())
+        for pp in plan_panels:
+            pp.refresh()
 
 
 def _log_failure(fut: Future[None]) -> None:

@@ -74,6 +74,49 @@ def _visible_geoms(model: mujoco.MjModel, body: int) -> list[int]:
     )
 
 
+def body_name(model: mujoco.MjModel, b: int) -> str:
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+
+
+def add_robot_ghost(
+    scene: viser.SceneApi,
+    model: mujoco.MjModel,
+    bodies: list[int],
+    prefix: str,
+    rgb: tuple[int, int, int] = GHOST_RGB,
+    opacity: float = 0.3,
+) -> dict[int, viser.FrameHandle]:
+    """A translucent copy of the robot's bodies under ``prefix`` (hidden until posed):
+    the µg reference ghost, or a plan preview's ghost (in one client's scene)."""
+    frames: dict[int, viser.FrameHandle] = {}
+    for b in bodies:
+        geoms = _visible_geoms(model, b)
+        if not geoms:
+            continue
+        name = body_name(model, b)
+        frames[b] = scene.add_frame(f"{prefix}/{name}", show_axes=False, visible=False)
+        for g in geoms:
+            mesh = geom_mesh(model, g)
+            if mesh is not None:
+                scene.add_mesh_simple(
+                    f"{prefix}/{name}/g{g}",
+                    mesh.vertices,
+                    mesh.faces,
+                    color=rgb,
+                    opacity=opacity,
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+    return frames
+
+
+def set_frames(frames: dict[int, viser.FrameHandle], poses: Poses) -> None:
+    """Move each body's frame to its pose."""
+    for b, h in frames.items():
+        h.position = poses.xpos[b]
+        h.wxyz = poses.xquat[b]
+
+
 class TestbedScene:
     """Scene nodes for one viser server (shared by every client)."""
 
@@ -89,6 +132,7 @@ class TestbedScene:
         server.scene.add_grid("/grid", width=3.0, height=3.0, cell_size=0.1, position=(0.5, 0, 0))
         for b in range(model.nbody):
             self._add_body(b)
+        self.ghost = add_robot_ghost(server.scene, model, self.poser.robot_bodies, "/ghost")
         self.wrench_arrow = self._arrow("/forces/wrench", WRENCH_RGB)
         n_feet = sum(1 for b in range(model.nbody) if self._name(b).startswith("foot"))
         self.foot_arrows: list[viser.ArrowsHandle] = []
@@ -102,19 +146,14 @@ class TestbedScene:
         )
 
     def _name(self, b: int) -> str:
-        return mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
+        return body_name(self.model, b)
 
     def _add_body(self, b: int) -> None:
         geoms = _visible_geoms(self.model, b)
         if not geoms:
             return
-        name = self._name(b)
+        name = body_name(self.model, b)
         self.frames[b] = self.server.scene.add_frame(f"/testbed/{name}", show_axes=False)
-        in_robot = b in set(self.poser.robot_bodies)
-        if in_robot:
-            self.ghost[b] = self.server.scene.add_frame(
-                f"/ghost/{name}", show_axes=False, visible=False
-            )
         for g in geoms:
             mesh = geom_mesh(self.model, g)
             if mesh is None:
@@ -128,16 +167,6 @@ class TestbedScene:
                 color=color,
                 opacity=float(rgba[3]) if rgba[3] < 1 else None,
             )
-            if in_robot:
-                self.server.scene.add_mesh_simple(
-                    f"/ghost/{name}/g{g}",
-                    mesh.vertices,
-                    mesh.faces,
-                    color=GHOST_RGB,
-                    opacity=0.3,
-                    cast_shadow=False,
-                    receive_shadow=False,
-                )
 
     def _arrow(self, name: str, rgb: tuple[int, int, int]) -> viser.ArrowsHandle:
         return self.server.scene.add_arrows(
@@ -160,9 +189,7 @@ class TestbedScene:
             self._update_trail(np.asarray(snap.p_B_W, float))
 
     def _set_frames(self, frames: dict[int, viser.FrameHandle], poses: Poses) -> None:
-        for b, h in frames.items():
-            h.position = poses.xpos[b]
-            h.wxyz = poses.xquat[b]
+        set_frames(frames, poses)
 
     def _update_ghost(self, snap: Snapshot) -> None:
         show = self.show_ghost and snap.reference_p_B_W is not None

@@ -9,6 +9,7 @@ from pathlib import Path
 from app.config import Config
 from app.cpu import keep_off_engine_cpu
 from app.engine.process import EngineHandle
+from app.experiments.execute import PLAN_SUPPORT
 from app.ui.console import run_console
 from app.ui.roles import announce_token, resolve_token
 
@@ -16,7 +17,7 @@ from app.ui.roles import announce_token, resolve_token
 def serve(cfg: Config, token: str | None, log_dir: Path) -> int:
     """`mgemu serve`: engine process + viser console until Ctrl-C."""
     choice = resolve_token(cfg.console.host, token, cfg.console.operator_token)
-    engine = EngineHandle(cfg, log_dir)
+    engine = EngineHandle(cfg, log_dir, PLAN_SUPPORT)
     engine.start()
     keep_off_engine_cpu()
     console = run_console(cfg, engine, cfg.console.host, cfg.console.port, choice.token)
