@@ -51,10 +51,6 @@ from app.types.plan import Plan
 from app.types.preview import Check, Events, PreviewResult, Trajectory
 from app.types.telemetry import CycleRecord
 
-ERROR_EVERY = 10
-"""Cycles between two /preview/error samples (100 Hz at 1 kHz)."""
-SERIES_DT_S = 0.01
-"""Sample period of the executed series the console plots [s]."""
 BEGIN_MARGIN_S = 1.0
 """A begin command not arrived this long after the link's longest delay is lost [s]."""
 
@@ -123,7 +119,7 @@ class PlanStatus:
     delayed: Telemetry | None
     """The newest state the operator has received (one downlink delay old)."""
     executed: np.ndarray
-    """(n, 4) t [s], z [m], v_z [m/s], position error [m], every SERIES_DT_S."""
+    """(n, 4) t [s], z [m], v_z [m/s], position error [m], at the predicted samples."""
     predicted: np.ndarray
     """(k, 3) t [s], z [m], v_z [m/s] of the compared prediction."""
     outcome: PlanOutcome | None
@@ -210,10 +206,12 @@ class PlanRun:
         self.delayed: Telemetry | None = None
         """The newest telemetry the operator has (one link delay old)."""
         self.series: list[tuple[float, float, float, float]] = []
-        """(t_s, z_exec [m], vz_exec [m/s], position error [m]) every SERIES_DT_S."""
+        """(t_s, z_exec [m], vz_exec [m/s], position error [m]) at the predicted samples."""
         self.outcome: PlanOutcome | None = None
         self._telemetry_every = max(1, round(1.0 / (self.cfg.link.telemetry_hz * session.dt)))
-        self._series_every = max(1, round(SERIES_DT_S / session.dt))
+        self._next = 0
+        """The next predicted sample to compare with (the running error is taken at the
+        prediction's own samples, every 10 ms)."""
         self._n = 0
         world = "emulation" if "emulation" in preview.predicted else "reference"
         self.compare_world = world
@@ -344,15 +342,17 @@ class PlanRun:
         if self._n % self._telemetry_every == 0:
             self.live = Telemetry(t, p, v)
             self.downlink.send(self.t_link_s, self.live)
-        if t < 0.0 or not (self._n % ERROR_EVERY == 0 or self._n % self._series_every == 0):
-            return
         pred = self.predicted[self.compare_world]
-        if t > pred.t_s[-1]:
+        half = 0.5 * self.session.dt
+        while self._next < len(pred.t_s) and pred.t_s[self._next] < t - half:
+            self._next += 1  # samples the run skipped (it started late)
+        if self._next >= len(pred.t_s) or abs(pred.t_s[self._next] - t) > half:
             return
+        # at the predicted sample's own time: no interpolation of the prediction
         err = errors_at(pred, t, p, np.asarray(body.quat_W_B), v, np.asarray(body.twist_B_W)[3:])
-        if self._n % self._series_every == 0:
-            self.series.append((t, float(p[2]), float(v[2]), err[0]))
-        if self._n % ERROR_EVERY == 0 and self.recorder is not None:
+        self._next += 1
+        self.series.append((t, float(p[2]), float(v[2]), err[0]))
+        if self.recorder is not None:
             self.recorder.write_preview(PlanError(t, t, *err))
 
     def status(self) -> PlanStatus:
