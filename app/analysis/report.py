@@ -3,7 +3,8 @@ r"""Session report: one self-contained HTML page (PNG figures embedded) per set 
 ``write_report(logs, out_dir)`` takes recorded sessions (``app.recording.reader.SessionLog``
 or anything with ``.cycles()``, ``.config`` and ``.path``) and writes ``report.html`` plus
 the PNG figures: force, velocity and position against time (emulation beside the
-reference world), the passivity observer, the impact ledger, the eq. (17)-(28) predictions
+reference world), an executed plan's predicted vs executed motion (app.analysis.report_plan),
+the passivity observer, the impact ledger, the eq. (17)-(28) predictions
 beside the measurements, the fidelity numbers, and for several runs an overlay and a
 v_in / v_out scatter. Figures use matplotlib's Agg backend; every axis carries its unit.
 """
@@ -20,6 +21,7 @@ import msgspec
 import numpy as np
 
 from app.analysis import report_figures as rf
+from app.analysis import report_plan
 from app.analysis import report_tables as rt
 from app.analysis.fidelity import body_ledger, fidelity
 from app.analysis.impacts import ImpactRow
@@ -85,6 +87,7 @@ class _Run:
     """Arrays of one log, and what the report derives from them."""
 
     def __init__(self, log: Any) -> None:
+        self.log = log
         self.cfg = log.config
         self.cyc = log.cycles()
         self.name = f"{Path(str(log.path)).stem} ({self.cfg.experiment.name})"
@@ -242,6 +245,9 @@ def _run_section(run: _Run, out: Path, idx: int) -> str:
         rows = [msgspec.structs.asdict(f)]
         parts += ["<h3>Fidelity (emulation − reference)</h3>", html_table(rows)]
         parts += [_figure(rf.fig_fidelity(run, out, idx), "Base position and velocity error.")]
+    if hasattr(run.log, "topics"):  # a recorded session (not a bare array source)
+        dt = c.loop.dt
+        parts += [report_plan.plan_section(run.log, run.t, run.cyc.truth, dt, out, idx, _figure)]
     verdict = rt.passivity_verdict(e_net, t_emu, ENERGY_TOLERANCE_J)
     parts += ["<h3>Passivity observer</h3>", f"<p><strong>{html.escape(verdict)}</strong></p>"]
     parts += [_figure(rf.fig_passivity(run, out, idx, e_port, e_net), "Energy through the port.")]
