@@ -324,7 +324,10 @@ class ConsoleServer:
         with self._panels_lock:
             plan_panels = list(self.plan_panels.values())
         for pp in plan_panels:
-            pp.refresh()
+            try:
+                pp.refresh()
+            except Exception:  # a client's panel must not stop the update thread
+                log.exception("console: plan panel refresh failed")
 
 
 def _log_failure(fut: Future[None]) -> None:

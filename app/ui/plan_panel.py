@@ -271,6 +271,7 @@ class PlanPanel:
             client.scene, model, self.poser.robot_bodies, "/plan_ghost", PLAN_GHOST_RGB, 0.35
         )
         self._version = -1
+        self._shown: dict[tuple[int, str], Any] = {}
         self._play_t = 0.0
         self._chart_n = -1
         gui = client.gui
@@ -340,6 +341,7 @@ class PlanPanel:
                 return
             if not self.ctx.roles.is_operator(cid):
                 self._version = -1  # put the viewer's widgets back at the next refresh
+                self._shown.clear()
                 self.say(f"Viewers cannot {name} plans: unlock control first.")
                 return
             value = event.target.value if hasattr(event.target, "value") else None
@@ -420,17 +422,29 @@ class PlanPanel:
                 self._pose_ghost(float(self.timeline.value))
             else:
                 self._pose_ghost(-1.0)
-        self.verdict_md.content = verdict_text(desk.preview, desk.valid(), desk.busy, desk.error)
+        self._show(
+            self.verdict_md,
+            "content",
+            verdict_text(desk.preview, desk.valid(), desk.busy, desk.error),
+        )
         snap = self.ctx.snapshot()
         st = snap.plan if snap is not None else None
         running = st is not None and st.outcome is None
         for w in (self.plan_dd, self.upload, self.preview_btn):
-            w.disabled = not is_op or desk.busy
-        self.execute_btn.disabled = not (is_op and desk.go() and not running)
-        self.abort_btn.disabled = not (is_op and running)
-        self.status_md.content = status_text(st)
+            self._show(w, "disabled", not is_op or desk.busy)
+        self._show(self.execute_btn, "disabled", not (is_op and desk.go() and not running))
+        self._show(self.abort_btn, "disabled", not (is_op and running))
+        self._show(self.status_md, "content", status_text(st))
         self._chart_executed(st)
         self._advance_play()
+
+    def _show(self, widget: Any, prop: str, value: Any) -> None:
+        """Set a widget's property only when it changes (each set is a message to the
+        browser)."""
+        key = (id(widget), prop)
+        if self._shown.get(key, object()) != value:
+            self._shown[key] = value
+            setattr(widget, prop, value)
 
     def _advance_play(self) -> None:
         now = time.monotonic()
