@@ -130,6 +130,8 @@ def execute_plan(
         session.rig.close()
         if recorder is not None:
             log_state = recorder.finish()
+    if progress is not None:
+        progress(1.0)
     assert run.outcome is not None
     return run.outcome, preview, log_state
 

@@ -104,3 +104,15 @@ def test_abort_stops_the_plan_and_holds_the_robot(engine: Engine, preview) -> No
     assert engine.session.t_s == t
     assert any("aborted: test" in e.message for e in engine.session.events)
     assert not engine.handle(Command("abort", {})).ok  # nothing left to abort
+
+
+def test_a_rig_without_limb_servos_refuses_plans(tmp_path: Path, preview) -> None:  # noqa: ANN001
+    """The kinematic rig (as the hardware rigs) drives no limbs: execute says so."""
+    cfg = config.load(values={"rig": "kinematic"})
+    eng = Engine(cfg, tmp_path, record=False, plan_support=PLAN_SUPPORT)
+    try:
+        r = eng.handle(Command("execute", _payload(eng, preview)))
+        assert not r.ok and "not supported on the 'kinematic' rig" in r.message
+        assert eng.plan_run is None
+    finally:
+        eng.close()
