@@ -25,6 +25,7 @@ from app.engine.plan_run import PlanRun, PlanSupport, preview_key
 from app.engine.session import Session
 from app.errors import ConfigError, EmulatorError
 from app.model.mjcf import n_feet as mjcf_n_feet
+from app.recording.live import LiveSpec
 from app.types.results import ImpactMetrics, LiveImpact
 from app.types.telemetry import CycleRecord
 
@@ -59,6 +60,7 @@ class Engine:
         cfg: Config,
         log_dir: Path,
         record: bool = True,
+        live: LiveSpec | None = None,
         plan_support: PlanSupport | None = None,
     ) -> None:
         """plan_support: what executing a plan needs from the experiments floor
@@ -67,6 +69,8 @@ class Engine:
         self.plan_run: PlanRun | None = None
         """The plan being executed, or the last one (its outcome), until the next Reset."""
         self.base_cfg = cfg
+        self.live = live
+        """Stream every log to a Foxglove WebSocket server there (None: no)."""
         self.cfg = cfg
         self.log_dir = Path(log_dir)
         self.recording = record
@@ -101,6 +105,7 @@ class Engine:
             self.log_path,
             to_yaml(self.cfg),
             {"experiment": self.cfg.experiment.name, "rig": self.cfg.rig},
+            live=self.live,
         )
         self.logs.append(self.log_path)
 

@@ -30,7 +30,7 @@ def plan_console(tmp_path: Path) -> Iterator[ConsoleServer]:
     from tests.ui.tiny_model import tiny_testbed_xml
 
     cfg = with_values(load("astro_landing"), {"link.preset": "custom", "link.delay_s": 0.1})
-    engine = EngineHandle(cfg, tmp_path, PLAN_SUPPORT)
+    engine = EngineHandle(cfg, tmp_path, plan_support=PLAN_SUPPORT)
     engine.start()
     model = mujoco.MjModel.from_xml_string(tiny_testbed_xml(cfg.robot.limbs.count))
     con = run_console(cfg, engine, "127.0.0.1", 0, token=TOKEN, model=model)
