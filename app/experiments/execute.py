@@ -20,7 +20,13 @@ from app.config import Config, with_values
 from app.engine.plan_run import ExecutedEvaluation, PlanOutcome, PlanRun
 from app.engine.session import Session
 from app.errors import EmulatorError
-from app.experiments.preview import _emulation_run, plan_config, preview_plan, trajectory_of
+from app.experiments.preview import (
+    _emulation_run,
+    emulation_config,
+    plan_config,
+    preview_plan,
+    trajectory_of,
+)
 from app.experiments.preview_checks import events_of, world_checks
 from app.experiments.runner import _open_log
 from app.types.plan import Plan
@@ -66,7 +72,7 @@ def evaluate_executed(run: PlanRun) -> ExecutedEvaluation:
 def execution_config(plan: Plan, cfg: Config, keep_rig: bool = False) -> Config:
     """The session a plan executes in: its preview's emulation (simulated testbed, free
     running), or with ``keep_rig`` on cfg's rig and pacing (the interactive engine)."""
-    out = plan_config(plan, cfg)
+    out = emulation_config(plan, plan_config(plan, cfg))  # as the preview's emulation ran
     if keep_rig:
         out = with_values(out, {"rig": cfg.rig, "loop.pacing": cfg.loop.pacing})
     return out
