@@ -44,6 +44,10 @@ _SHAPES: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
     "mgemu.Contacts": _contacts,
     "mgemu.Event": _json_field("data_json", "data"),
     "mgemu.Parameters": _json_field("params_json", "params"),
+    "mgemu.PlanVerdict": _json_field("checks_json", "checks"),
+    "mgemu.PlanComparison": lambda m: _json_field("extra_json", "extra")(
+        _json_field("comparison_json", "comparison")(_json_field("link_json", "link")(m))
+    ),
 }
 
 

@@ -29,6 +29,13 @@ from app.maths.rotations import quat_mul, quat_to_matrix
 from app.recording import channels as ch
 from app.recording import proto, wire
 from app.recording.codec import encode
+from app.types.execution import (
+    LinkRecord,
+    PlanComparisonRecord,
+    PlanError,
+    PlanSample,
+    PlanVerdict,
+)
 from app.types.telemetry import BodyTruth, CycleRecord, Event
 
 Msg = dict[str, Any]
@@ -104,6 +111,11 @@ _CT = _own("mgemu.Contacts")
 _CSET = _own("mgemu.ContactSet")
 _EV = _own("mgemu.Event")
 _PAR = _own("mgemu.Parameters")
+_PS = _own("mgemu.PlanSample")
+_PE = _own("mgemu.PlanError")
+_LP = _own("mgemu.LinkPacket")
+_PV = _own("mgemu.PlanVerdict")
+_PC = _own("mgemu.PlanComparison")
 _WR = _own("mgemu.WrenchRaw")["wrench_S"]
 _WC = _own("mgemu.WrenchCompensated")["wrench_comp_B_W"]
 assert all(f[1][0] == "t_s" for f in proto.OWN_MESSAGES.values() if f[0][0] == "timestamp")
@@ -371,3 +383,63 @@ def log_message(ev: Event, ts: bytes) -> bytes:
 def params_message(t_s: float, params: dict[str, Any], ts: bytes) -> bytes:
     """mgemu.Parameters (``params`` as JSON text)."""
     return ts + _t(t_s) + wire.string(_PAR["params_json"], _json(dict(params)))
+
+
+PreviewItem = PlanSample | PlanError | LinkRecord | PlanVerdict | PlanComparisonRecord
+"""A record of a plan's execution (the ``/preview/*`` channels)."""
+
+
+def _nan(x: float | None) -> float:
+    return math.nan if x is None else float(x)
+
+
+def preview_message(item: PreviewItem, ts: bytes) -> tuple[str, bytes]:
+    """(topic, message) of one ``/preview/*`` record."""
+    head, p, d, s = ts + _t(item.t_s), wire.packed_doubles, wire.double, wire.string
+    body: tuple[bytes, ...]
+    if isinstance(item, PlanSample):
+        body = (
+            s(_PS["world"], item.world),
+            d(_PS["t_plan_s"], item.t_plan_s),
+            p(_PS["p_B_W"], item.p_B_W),
+            p(_PS["quat_W_B"], item.quat_W_B),
+            p(_PS["v_B_W"], item.v_B_W),
+            p(_PS["w_B_W"], item.w_B_W),
+        )
+        return f"/preview/predicted/{item.world}", head + b"".join(body)
+    if isinstance(item, PlanError):
+        body = (
+            d(_PE["t_plan_s"], item.t_plan_s),
+            d(_PE["position_error_m"], item.position_error_m),
+            d(_PE["attitude_error_rad"], item.attitude_error_rad),
+            d(_PE["velocity_error_m_s"], item.velocity_error_m_s),
+            d(_PE["angular_velocity_error_rad_s"], item.angular_velocity_error_rad_s),
+        )
+        return "/preview/error", head + b"".join(body)
+    if isinstance(item, LinkRecord):
+        body = (
+            s(_LP["direction"], item.direction),
+            s(_LP["kind"], item.kind),
+            d(_LP["step"], float(item.step)),
+            s(_LP["status"], item.status),
+            d(_LP["sent_s"], item.sent_s),
+            d(_LP["delay_s"], _nan(item.delay_s)),
+        )
+        return "/preview/link", head + b"".join(body)
+    if isinstance(item, PlanVerdict):
+        body = (
+            s(_PV["source"], item.source),
+            s(_PV["verdict"], item.verdict),
+            s(_PV["checks_json"], _json(list(item.checks))),
+        )
+        return "/preview/verdict", head + b"".join(body)
+    if isinstance(item, PlanComparisonRecord):
+        body = (
+            s(_PC["plan"], item.plan),
+            s(_PC["status"], item.status),
+            s(_PC["link_json"], _json(dict(item.link))),
+            s(_PC["comparison_json"], _json(dict(item.comparison))),
+            s(_PC["extra_json"], _json(dict(item.extra))),
+        )
+        return "/preview/comparison", head + b"".join(body)
+    raise RecordingError(f"not a /preview record: {type(item).__name__}")

@@ -14,7 +14,11 @@ Units (the field names carry them; see app.types.telemetry.CycleRecord):
 - ``timestamp``: log time, UTC (same as the MCAP log_time), in every message;
 - wrenches [N, N m], positions [m], quaternions (w, x, y, z), twists [m/s, rad/s],
   joint velocities [rad/s], ``dx`` [m, rad], foot forces [N] (k feet x (x, y, z), flat);
-- ``Event.data_json`` / ``Parameters.params_json``: JSON text of free-form data.
+- ``Event.data_json`` / ``Parameters.params_json``: JSON text of free-form data;
+- a plan's execution: ``PlanSample`` (predicted B pose [m, w x y z] and velocity [m/s,
+  rad/s] at plan time ``t_plan_s`` [s]), ``PlanError`` (executed minus predicted [m, rad,
+  m/s, rad/s]), ``LinkPacket`` (``step``: the plan step, -1 for begin; ``delay_s`` [s], NaN
+  when lost), ``PlanVerdict.checks_json`` and ``PlanComparison.*_json`` (JSON text).
 """
 
 from __future__ import annotations
@@ -89,6 +93,52 @@ OWN_MESSAGES: dict[str, tuple[tuple[str, str, bool], ...]] = {
         ("timestamp", TIMESTAMP, False),
         ("t_s", "double", False),
         ("params_json", "string", False),
+    ),
+    # a plan's execution (issue 13): the /preview/* channels
+    "mgemu.PlanSample": (
+        ("timestamp", TIMESTAMP, False),
+        ("t_s", "double", False),
+        ("world", "string", False),
+        ("t_plan_s", "double", False),
+        ("p_B_W", "double", True),
+        ("quat_W_B", "double", True),
+        ("v_B_W", "double", True),
+        ("w_B_W", "double", True),
+    ),
+    "mgemu.PlanError": (
+        ("timestamp", TIMESTAMP, False),
+        ("t_s", "double", False),
+        ("t_plan_s", "double", False),
+        ("position_error_m", "double", False),
+        ("attitude_error_rad", "double", False),
+        ("velocity_error_m_s", "double", False),
+        ("angular_velocity_error_rad_s", "double", False),
+    ),
+    "mgemu.LinkPacket": (
+        ("timestamp", TIMESTAMP, False),
+        ("t_s", "double", False),
+        ("direction", "string", False),
+        ("kind", "string", False),
+        ("step", "double", False),
+        ("status", "string", False),
+        ("sent_s", "double", False),
+        ("delay_s", "double", False),
+    ),
+    "mgemu.PlanVerdict": (
+        ("timestamp", TIMESTAMP, False),
+        ("t_s", "double", False),
+        ("source", "string", False),
+        ("verdict", "string", False),
+        ("checks_json", "string", False),
+    ),
+    "mgemu.PlanComparison": (
+        ("timestamp", TIMESTAMP, False),
+        ("t_s", "double", False),
+        ("plan", "string", False),
+        ("status", "string", False),
+        ("link_json", "string", False),
+        ("comparison_json", "string", False),
+        ("extra_json", "string", False),
     ),
 }
 """mgemu's own messages: name -> (field, type, repeated); type is a scalar ('double',

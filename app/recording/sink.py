@@ -33,6 +33,7 @@ from app.recording import channels as ch
 from app.recording import messages as msgs
 from app.recording.batch_writer import BatchWriter
 from app.recording.live import LiveSpec, LiveStream
+from app.types.execution import Attachment
 from app.types.telemetry import CycleRecord, Event
 
 log = logging.getLogger(__name__)
@@ -187,9 +188,17 @@ class LogSink:
                 log.warning("%s; logging without it", exc)
 
     def write(self, item: Item) -> None:
-        """Write one record: a CycleRecord, an Event or a (t_s, parameters) pair."""
+        """Write one record: a CycleRecord, an Event, a (t_s, parameters) pair, a
+        ``/preview/*`` record or an Attachment."""
         if isinstance(item, CycleRecord):
             self._write_cycle(item)
+        elif isinstance(item, msgs.PreviewItem):
+            ns = self._time_ns(item.t_s)
+            topic, msg = msgs.preview_message(item, msgs.stamp(ns))
+            self._emit(topic, ns, msg)
+        elif isinstance(item, Attachment):
+            ns = self._time_ns(item.t_s)
+            self._mcap.add_attachment(ns, ns, item.name, item.media_type, item.data)
         elif isinstance(item, Event):
             ns = self._time_ns(item.t_s)
             ts = msgs.stamp(ns)

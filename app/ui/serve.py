@@ -9,6 +9,7 @@ from pathlib import Path
 from app.config import Config
 from app.cpu import keep_off_engine_cpu
 from app.engine.process import EngineHandle
+from app.experiments.execute import PLAN_SUPPORT
 from app.recording.live import LiveSpec
 from app.ui.console import run_console
 from app.ui.roles import announce_token, resolve_token
@@ -19,7 +20,7 @@ def serve(cfg: Config, token: str | None, log_dir: Path, foxglove_port: int | No
     the live session also streams to the Foxglove app (WebSocket, the console's host)."""
     choice = resolve_token(cfg.console.host, token, cfg.console.operator_token)
     live = None if foxglove_port is None else LiveSpec(cfg.console.host, foxglove_port)
-    engine = EngineHandle(cfg, log_dir, live=live)
+    engine = EngineHandle(cfg, log_dir, live=live, plan_support=PLAN_SUPPORT)
     engine.start()
     keep_off_engine_cpu()
     console = run_console(cfg, engine, cfg.console.host, cfg.console.port, choice.token)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from app.types.telemetry import BodyTruth, CycleRecord, Event
@@ -127,3 +129,40 @@ def json_fixture_items() -> list[object]:
     the events, the other cycles)."""
     recs = smooth_cycles(200)
     return [params()[0], *recs[:101], *events(), *recs[101:]]
+
+
+def preview_items() -> list[Any]:
+    """One record of every /preview/* channel (both predicted worlds), and a plan attachment."""
+    from app.types.execution import (
+        Attachment,
+        LinkRecord,
+        PlanComparisonRecord,
+        PlanError,
+        PlanSample,
+        PlanVerdict,
+    )
+
+    check = {
+        "name": "escape velocity",
+        "passed": True,
+        "value": 0.01,
+        "limit": 0.17,
+        "unit": "m/s",
+        "reason": "rebound 0.01 m/s < 0.17 m/s",
+        "world": "reference",
+    }
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    return [
+        Attachment("plan.yaml", "application/yaml", b"name: p\n", 0.0),
+        *(
+            PlanSample(w, 0.001, 0.001, np.ones(3), q, np.zeros(3), np.zeros(3))
+            for w in ("emulation", "reference")
+        ),
+        PlanError(0.002, 0.002, 1e-3, 2e-3, float("nan"), 0.0),
+        LinkRecord(0.0, "uplink", "step", 0, "arrived", 0.0, 0.25),
+        LinkRecord(0.0, "uplink", "step", 1, "lost", 0.0, None),
+        PlanVerdict(0.0, "preview", "go", (check,)),
+        PlanComparisonRecord(
+            0.003, "p", {"delay_s": 0.25, "jitter_s": 0.0, "loss": 0.0}, {"samples": 3}, "completed"
+        ),
+    ]

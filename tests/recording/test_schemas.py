@@ -41,6 +41,8 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[CycleR
             rec.write_event(ev)
         for t_s, p in synth.params():
             rec.write_params(t_s, p)
+        for item in synth.preview_items():
+            rec.write_preview(item)
         for r in recs:
             rec.write_cycle(r)
     return path, recs, before, time.time_ns()
