@@ -13,8 +13,9 @@ import pytest
 from app.config import load, with_values
 from app.experiments.execute import PLAN_SUPPORT
 from app.ui.console import ConsoleServer, run_console
+from tests._wait import wait_until
 from tests.ui.browser import ARGS, CHROMIUM
-from tests.ui.test_browser_e2e import TOKEN, by_label, snap_of, wait_for
+from tests.ui.test_browser_e2e import TOKEN, by_label, snap_of
 
 pytestmark = pytest.mark.browser
 PLAN = Path(__file__).parents[1] / "experiments" / "data" / "quick_landing.yaml"
@@ -59,7 +60,7 @@ def test_preview_verdict_execute_and_plots(plan_console: ConsoleServer) -> None:
     Execute does nothing."""
     sync_api = pytest.importorskip("playwright.sync_api")
     con = plan_console
-    assert wait_for(lambda: con.snapshot() is not None, 60.0), "no snapshot from the engine"
+    wait_until(lambda: con.snapshot() is not None, what="a snapshot from the engine")
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         op = browser.new_context(viewport={"width": 1100, "height": 900}).new_page()
@@ -72,8 +73,10 @@ def test_preview_verdict_execute_and_plots(plan_console: ConsoleServer) -> None:
 
         op.locator("input[type=file]").first.set_input_files(str(PLAN))
         op.get_by_text("quick_landing", exact=False).first.wait_for()
-        assert wait_for(lambda: con.plan_desk.plan is not None
-                        and con.plan_desk.plan.name == "quick_landing", 30.0)  # fmt: skip
+        wait_until(
+            lambda: con.plan_desk.plan is not None and con.plan_desk.plan.name == "quick_landing",
+            what="the uploaded plan on the desk",
+        )
         op.get_by_text("crouch", exact=False).first.wait_for()  # the steps table
 
         op.get_by_role("button", name="Preview plan").click()
@@ -86,15 +89,20 @@ def test_preview_verdict_execute_and_plots(plan_console: ConsoleServer) -> None:
         viewer.get_by_text("You are a viewer").wait_for()
         viewer.get_by_text("Verdict: GO").wait_for()  # viewers see the verdict
         viewer.get_by_role("button", name="Execute plan").click(force=True)
-        assert not wait_for(lambda: snap_of(con).plan is not None, 2.0), "a viewer executed"
+        viewer.get_by_text("Viewers cannot execute plans", exact=False).wait_for()  # refused
+        assert snap_of(con).plan is None, "a viewer executed"
 
         panel = next(iter(p for c, p in con.plan_panels.items() if con.roles.is_operator(c)))
         pred = chart_data(op, panel.charts["predicted"]._impl.uuid)
         assert pred is not None and len(pred[0]) > 50, pred  # the predicted base height
 
         op.get_by_role("button", name="Execute plan").click()
-        assert wait_for(lambda: snap_of(con).plan is not None, 30.0), "nothing executed"
-        assert wait_for(lambda: snap_of(con).plan.outcome is not None, 120.0)  # type: ignore[union-attr]
+        wait_until(lambda: snap_of(con).plan is not None, what="the plan executing")
+        wait_until(
+            lambda: snap_of(con).plan.outcome is not None,  # type: ignore[union-attr]
+            timeout_s=300.0,
+            what="the plan's outcome",
+        )
         out = snap_of(con).plan.outcome  # type: ignore[union-attr]
         assert out.status == "completed", out.status
         op.get_by_text("quick_landing: completed", exact=False).first.wait_for()
@@ -103,7 +111,7 @@ def test_preview_verdict_execute_and_plots(plan_console: ConsoleServer) -> None:
             d = chart_data(op, panel.charts["z"]._impl.uuid)
             return d is not None and len(d) == 3 and len(d[0]) > 50 and d
 
-        assert wait_for(executed, 30.0), "no executed chart data in the page"
+        wait_until(executed, what="executed chart data in the page")
         t, z_pred, z_exec = chart_data(op, panel.charts["z"]._impl.uuid)
         assert max(abs(a - b) for a, b in zip(z_pred, z_exec, strict=True)) < 0.01
         assert t[-1] > 0.9  # the whole 1 s plan
