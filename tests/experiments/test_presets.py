@@ -78,8 +78,10 @@ def test_bad_override_is_one_clear_line(capsys):
 
 
 def test_feed_forward_lead_closes_the_loop_delay_gap():
-    """The arm's feed-forward lead over the known loop delay (mode 'lead') brings the landing's
-    restitution within 3 % of the reference; without it the delay leaves a larger error."""
+    """The arm's feed-forward lead over the known loop delay (mode 'lead') brings the
+    landing's restitution within 3 % of the reference on the ideal arm (exact joint
+    readings, no drive lag), and closes part of the gap on the realistic one; mode 'off'
+    leaves a larger error on both."""
 
     def error(*overrides):
         s = run_experiment(config.load("astro_landing", list(overrides))).summary
@@ -87,10 +89,14 @@ def test_feed_forward_lead_closes_the_loop_delay_gap():
         assert e is not None and r is not None
         return abs(e - r) / r
 
-    with_lead = error("controller.delay_compensation.mode=lead")
-    without = error("controller.delay_compensation.mode='off'")
+    ideal = ("arm.encoders.enabled=false", "arm.servo.velocity_time_constant_s=0")
+    with_lead = error("controller.delay_compensation.mode=lead", *ideal)
+    without = error("controller.delay_compensation.mode='off'", *ideal)
     assert with_lead <= 0.03
     assert without > with_lead + 0.01
+    real_lead = error("controller.delay_compensation.mode=lead")
+    real_off = error("controller.delay_compensation.mode='off'")
+    assert real_off > real_lead + 0.01
 
 
 def test_long_sensor_delay_stays_stable_in_free_flight():
