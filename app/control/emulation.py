@@ -238,7 +238,7 @@ class EmulationController:
         poses = self.mount.poses(frames.T_W_F)
         raw = wrench.wrench_S if wrench is not None else _NO_WRENCH
         w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-        qdd = self.estimator.update(arm.q_rad) if self.estimator is not None else None
+        qdd = self.estimator.update(arm.q_rad, arm.t_s) if self.estimator is not None else None
         virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
         tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)

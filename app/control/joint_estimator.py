@@ -53,37 +53,70 @@ def quadratic_acceleration_weights(half_width: int, dt: float) -> np.ndarray:
 
 
 class JointAccelerationSmoother:
-    """Joint accelerations ``half_width`` cycles ago from the last 2h+1 encoder angles."""
+    """Joint accelerations about ``half_width`` cycles ago from the encoder angles of the
+    last ``2 half_width dt`` seconds.
+
+    Each new arm sample (a new time stamp; a driver that repeats its latest state between
+    the arm's own cycles, e.g. the PA10's 2 ms, adds nothing) enters a ring; the fit is the
+    least-squares quadratic in time over the samples inside the window, so unequal or
+    missing samples are weighted as they come. With one sample per cycle the weights are
+    :func:`quadratic_acceleration_weights`.
+    """
 
     def __init__(self, dt: float, half_width: int) -> None:
         """dt: control period [s]. half_width: h [cycles] (>= 1); the estimate is h old."""
         self.half_width = int(half_width)
         self.weights = quadratic_acceleration_weights(self.half_width, dt)
         n = len(self.weights)
-        self._ring = np.zeros((n, N_JOINTS))
+        self.span_s = (n - 1) * dt
+        """Time the window covers [s]."""
+        self._tol_s = 0.25 * dt
+        self._q = np.zeros((n, N_JOINTS))
+        self._t = np.zeros(n)
+        self._w = np.zeros(n)
+        self._x = np.zeros(n)
         self._head = 0
         self._count = 0
-        self._w = np.zeros(n)
+        self._t_first = 0.0
         self.qdd_rad_s2 = np.zeros(N_JOINTS)
-        """(7,) joint accelerations at t - half_width dt [rad/s^2] (0 until the window
-        is full)."""
+        """(7,) joint accelerations at the window's mean time, about h cycles ago
+        [rad/s^2] (0 until the window is covered)."""
 
     def reset(self) -> None:
-        """Forget the window (the next 2h+1 cycles read 0)."""
+        """Forget the window (it reads 0 until it is covered again)."""
         self._count = 0
         self._head = 0
         self.qdd_rad_s2[:] = 0.0
 
-    def update(self, q_rad: np.ndarray) -> np.ndarray:
-        """Add this cycle's encoder angles [rad] (7,); the accelerations h cycles ago."""
-        n = len(self._ring)
-        self._ring[self._head] = q_rad
+    def update(self, q_rad: np.ndarray, t_s: float) -> np.ndarray:
+        """Add the arm's sample of angles [rad] (7,) taken at t_s [s] (a repeated time
+        stamp is ignored); the accelerations about h cycles ago."""
+        n = len(self._t)
+        if self._count:
+            last = self._t[(self._head - 1) % n]
+            if abs(t_s - last) < self._tol_s:
+                return self.qdd_rad_s2
+        else:
+            self._t_first = t_s
+        self._q[self._head] = q_rad
+        self._t[self._head] = t_s
         self._head = (self._head + 1) % n
         self._count = min(self._count + 1, n)
-        if self._count < n:
+        if t_s - self._t_first < self.span_s - self._tol_s:
             return self.qdd_rad_s2
-        # slot head is now the oldest sample: rotate the weights onto the ring's order
-        self._w[self._head :] = self.weights[: n - self._head]
-        self._w[: self._head] = self.weights[n - self._head :]
-        np.dot(self._w, self._ring, out=self.qdd_rad_s2)
+        w, x = self._w, self._x
+        np.greater_equal(self._t, t_s - self.span_s - self._tol_s, out=w)
+        if self._count < n:
+            w[self._count :] = 0.0  # the ring is filled from slot 0
+        if w.sum() < 3.0:
+            return self.qdd_rad_s2
+        np.subtract(self._t, np.dot(w, self._t) / w.sum(), out=x)
+        x *= w
+        m = [float(np.dot(w, x**k)) for k in range(5)]
+        normal = np.array([m[0:3], m[1:4], m[2:5]])
+        row = np.linalg.inv(normal)[2]  # c2 = row . sum_j w_j (1, x_j, x_j^2) q_j
+        np.multiply(x, row[1] + row[2] * x, out=x)
+        x += row[0]
+        x *= 2.0 * w  # acceleration = 2 c2
+        np.dot(x, self._q, out=self.qdd_rad_s2)
         return self.qdd_rad_s2

@@ -32,7 +32,7 @@ def test_constant_acceleration_is_read_exactly_h_cycles_late() -> None:
     a = np.linspace(-2.0, 2.0, 7)
     for k in range(40):
         t = k * DT
-        out = sm.update(0.3 + 0.1 * t + 0.5 * a * t * t)
+        out = sm.update(0.3 + 0.1 * t + 0.5 * a * t * t, t)
         if k < 20:
             np.testing.assert_array_equal(out, 0.0)
     np.testing.assert_allclose(out, a, rtol=1e-6, atol=1e-6)
@@ -47,7 +47,7 @@ def test_ramp_then_brake_is_centred() -> None:
     for k in range(120):
         t = k * DT
         q = 0.1 * t - (1.5 * (t - t_b) ** 2 if t > t_b else 0.0)
-        est = sm.update(np.full(7, q))[0]
+        est = sm.update(np.full(7, q), t)[0]
         t_est = t - h * DT
         if t_est + h * DT < t_b and k >= 2 * h:
             assert est == pytest.approx(0.0, abs=1e-6)
@@ -66,7 +66,7 @@ def test_quantized_constant_velocity_is_unbiased_with_the_predicted_noise() -> N
     est = []
     for k in range(6000):
         q = np.rint((q0 + v * k * DT) / RES) * RES
-        out = sm.update(q)
+        out = sm.update(q, k * DT)
         if k > 2 * h:
             est.append(out.copy())
     e = np.array(est)
@@ -80,12 +80,24 @@ def test_reset_forgets_the_window() -> None:
     """After reset the estimate is 0 until a new window is full."""
     sm = JointAccelerationSmoother(DT, 2)
     for k in range(10):
-        sm.update(np.full(7, (k * DT) ** 2))
+        sm.update(np.full(7, (k * DT) ** 2), k * DT)
     sm.reset()
-    np.testing.assert_array_equal(sm.update(np.ones(7)), 0.0)
+    np.testing.assert_array_equal(sm.update(np.ones(7), 1.0), 0.0)
 
 
 def test_bad_window_is_refused() -> None:
     """A half-width below 1 is refused with the allowed values."""
     with pytest.raises(ValueError, match="half_width >= 1"):
         JointAccelerationSmoother(DT, 0)
+
+
+def test_repeated_and_slower_samples_give_the_same_acceleration() -> None:
+    """A driver that repeats each state for two cycles (the PA10's 2 ms servo cycle under
+    a 1 kHz loop) gives the constant acceleration of q = a t^2 / 2 as one-per-cycle does:
+    repeats are ignored and the fit is in the samples' own times."""
+    a = np.linspace(-1.0, 1.0, 7)
+    sm = JointAccelerationSmoother(DT, 10)
+    for k in range(60):
+        t_sample = 2 * DT * (k // 2)  # a new state every other cycle, repeated between
+        out = sm.update(0.5 * a * t_sample**2, t_sample)
+    np.testing.assert_allclose(out, a, rtol=1e-6, atol=1e-6)
