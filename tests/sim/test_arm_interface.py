@@ -122,3 +122,25 @@ def test_bad_values_name_their_path_and_range(key: str, value: float, message: s
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as err:
         with_values(Config(), {key: value})
     assert message in str(err.value)
+
+
+def test_sim_rig_reports_through_the_interface() -> None:
+    """On the MuJoCo testbed the controller's angles are whole encoder counts within half a
+    count of the plant's, and a command reaches the servo through latency and lag."""
+    from app.model.start_pose import default_start
+    from app.sim.testbed import SimRig
+
+    cfg = with_values(Config(), {"arm.encoders.velocity_noise_rad_s": 0.0})
+    rig = SimRig(cfg)
+    rig.reset(default_start(cfg))
+    res = cfg.arm.encoders.resolution_rad
+    u = np.full(7, 0.01)
+    rig.arm.command(u)
+    for _ in range(3):
+        rig.advance(cfg.loop.dt)
+    q = rig.arm.read().q_rad
+    np.testing.assert_allclose(q / res, np.rint(q / res), atol=1e-6)
+    assert np.abs(q - rig.truth().q_arm_rad).max() <= 0.5 * res + 1e-12
+    path = ServoCommandPath(1, cfg.arm.servo.velocity_time_constant_s, cfg.loop.dt)
+    expected = [path.step(u)[0] for _ in range(3)][-1]
+    assert rig.data.ctrl[rig._ctrl_v][0] == pytest.approx(expected, rel=1e-12)
