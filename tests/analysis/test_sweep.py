@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from app.config import Config, load
@@ -139,3 +140,28 @@ def test_sweep_json_rows_are_flat_as_before() -> None:
         "error": "boom",
     }
     assert all(math.isnan(x) for x in restitution_error(failed))
+
+
+def test_sweep_tables_say_whether_each_point_is_valid() -> None:
+    """The one-key table ends each row with yes / fault / no, the multi-key table reads the
+    same from the flat row (a faulted point says 'fault', not a number alone)."""
+    from app.experiments.multi_sweep import flatten, space_table
+    from app.types.results import SafetyFault
+
+    ok = fake_runner(load("velocity_profile"))
+    faulted = msgspec.structs.replace(
+        ok,
+        safety=SafetyReport("FAULT", (SafetyFault(3.9, "Ty beyond range"),)),
+        valid=False,
+        invalid=("safety fault at 3.900 s",),
+    )
+    lines = sweep_table([SweepRow("delay_s", 0.0, ok), SweepRow("delay_s", 0.01, faulted)])
+    head, *rows = lines.splitlines()
+    assert head.split()[-1] == "valid"
+    assert rows[0].split()[-1] == "yes" and rows[1].split()[-1] == "fault"
+    flat = [flatten(to_builtins(s)) | {"status": "ok", "k": v} for v, s in ((0, ok), (1, faulted))]
+    assert [r.split()[-1] for r in space_table(flat, ["k"]).splitlines()] == [
+        "valid",
+        "yes",
+        "fault",
+    ]
