@@ -92,12 +92,19 @@ class LoopModel:
     as the simulated arm reports it; an encoder interface's filter adds one)."""
 
     @staticmethod
-    def from_config(cfg: Config, velocity_estimate_lag_s: float = 0.0) -> LoopModel:
+    def from_config(cfg: Config, velocity_estimate_lag_s: float | None = None) -> LoopModel:
         """The loop of this configuration (scheme from ``controller.compensation``; the
-        lead as :class:`app.control.tracking.Tracker` picks it)."""
+        lead as :class:`app.control.tracking.Tracker` picks it; the velocity estimate's lag
+        that of ``arm.encoders.velocity_filter_hz`` when the encoders are on, unless given).
+        """
         from app.control.tracking import Tracker
 
         dt = cfg.loop.dt
+        if velocity_estimate_lag_s is None:
+            enc = cfg.arm.encoders
+            velocity_estimate_lag_s = (
+                1.0 / (2.0 * math.pi * enc.velocity_filter_hz) if enc.enabled else 0.0
+            )
         comp = cfg.controller.compensation
         return LoopModel(
             dt=dt,
@@ -107,7 +114,7 @@ class LoopModel:
             servo_zeta=cfg.arm.servo.damping_ratio,
             k_track_1_s=cfg.arm.ik.position_gain_1_s,
             lead_s=Tracker.lead_of(cfg),
-            servo_lag_s=float(getattr(cfg.arm.servo, "velocity_time_constant_s", 0.0) or 0.0),
+            servo_lag_s=cfg.arm.servo.velocity_time_constant_s,
             servo_feedforward=cfg.arm.ik.servo_feedforward,
             scheme="measured" if comp.inertial else "none",
             accel_window_cycles=comp.accel_window_cycles,

@@ -40,7 +40,7 @@ from app.maths import rotations as rot
 from app.maths.se3 import SE3
 from app.model.emulated import emulated_body
 from app.model.mount import MountPoses
-from app.model.pa10 import ArmFrames
+from app.model.pa10 import ArmFrames, PA10Kinematics
 
 Mode = Literal["hold", "prescribed", "emulate"]
 RAMP_REDISCRETIZE_CYCLES = 10
@@ -55,7 +55,11 @@ class ArmMeasurement(NamedTuple):
     poses: MountPoses
     """Flange, sensor and base poses in W."""
     qd_rad_s: np.ndarray
-    """(7,) measured joint velocities [rad/s]."""
+    """(7,) joint velocities [rad/s] (measured, or the joint-state estimator's)."""
+    qdd_rad_s2: np.ndarray | None = None
+    """(7,) joint accelerations at the F/T sample's age [rad/s^2]
+    (:class:`~app.control.joint_estimator.JointAccelerationSmoother`; None: the predictor
+    differences the measured tip velocity)."""
 
 
 @dataclass(frozen=True)
@@ -173,10 +177,19 @@ class AdmittanceInput:
         p_W_B = arm.poses.T_W_B.p
         if self.predictor is not None:
             v_tip = tip_velocity_W(arm.frames, p_W_B, arm.qd_rad_s)
-            q_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W) + self.external_W
+            a_tip = None
+            if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
+                a_tip = tip_velocity_W(arm.frames, p_W_B, arm.qdd_rad_s2)
+            q_in = (
+                self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip) + self.external_W
+            )
         if self.inertial is not None:
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
-            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel)
+            accel = None  # with the predictor: the same acceleration it put back
+            if self.predictor is not None and arm.qdd_rad_s2 is not None:
+                J = PA10Kinematics.jacobian_from_chain(arm.frames, p_W_B)
+                accel = J @ arm.qdd_rad_s2
+            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel, accel)
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
 

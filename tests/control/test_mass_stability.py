@@ -41,7 +41,8 @@ def test_ideal_arm_virtual_scheme_two_cycles() -> None:
 def test_measured_scheme_with_exact_velocities_cancels() -> None:
     """The measured acceleration at the sample's instant cancels the inertial feedback:
     no bound at all (the residual Q is zero)."""
-    model = LoopModel.from_config(_cfg("controller.compensation.inertial=true"))
+    cfg = _cfg("controller.compensation.inertial=true")
+    model = LoopModel.from_config(cfg, velocity_estimate_lag_s=0.0)
     num, _ = residual(model)
     assert np.max(np.abs(num)) < 1e-12
     assert ratio_bound(residual(model)) == 0.0
@@ -104,10 +105,10 @@ def _grows(model: LoopModel, m_kg: float) -> bool:
 def test_bound_matches_time_domain_simulation(scheme: str, window: int, ff: bool) -> None:
     """The loop simulated cycle by cycle settles 10 % above the bound and grows 10 % below
     it, for each compensation scheme, with and without the servo inverse (astro_landing's
-    delays, servo and tracking)."""
-    base = LoopModel.from_config(_cfg())
+    delays, PI servo and tracking; the simulation has no extra servo or estimate lag)."""
+    base = LoopModel.from_config(_cfg(), velocity_estimate_lag_s=0.0)
     model = dataclasses.replace(
-        base, scheme=scheme, accel_window_cycles=window, servo_feedforward=ff
+        base, scheme=scheme, accel_window_cycles=window, servo_feedforward=ff, servo_lag_s=0.0
     )
     m_min = ratio_bound(residual(model)) * M_P
     assert m_min > 0.5
@@ -117,8 +118,11 @@ def test_bound_matches_time_domain_simulation(scheme: str, window: int, ff: bool
 
 def test_former_scheme_bound_explains_the_divergence() -> None:
     """The former compensation (the virtual body's own acceleration) is bounded between the
-    masses that held (6 kg) and diverged (4 kg) on the full testbed."""
-    model = dataclasses.replace(LoopModel.from_config(_cfg()), scheme="virtual")
+    masses that held (6 kg) and diverged (4 kg) on the full testbed (then: exact joint
+    velocities, no drive lag, no delay compensation)."""
+    cfg = _cfg("controller.delay_compensation.mode='off'")
+    base = LoopModel.from_config(cfg, velocity_estimate_lag_s=0.0)
+    model = dataclasses.replace(base, scheme="virtual", servo_lag_s=0.0)
     assert 4.0 < ratio_bound(residual(model)) * M_P < 6.0
 
 
