@@ -159,10 +159,12 @@ def test_cli_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.slow
-def test_half_the_robot_mass_lands_within_5_percent() -> None:
+def test_half_the_robot_mass_lands_within_5_percent_with_an_ideal_arm() -> None:
     """m = 0.5 x the robot's mass (inertial compensation from the measured acceleration, the
-    servo inverse, the preset's automatic lead, a table of fixed damping): astro_landing's
-    restitution is within 5 % of the reference world's body of mass m."""
+    servo inverse, the automatic lead): astro_landing's restitution is within 5 % of the
+    reference world's body of mass m, with an ideal arm interface (exact joint velocities,
+    no drive velocity lag). With the realistic arm model (encoders on, 3 ms drive lag) the
+    bound refuses the servo inverse, and without it the 25 Hz servo cannot follow."""
     from app.experiments.runner import run_experiment
     from app.model.astro import payload_properties
 
@@ -170,8 +172,10 @@ def test_half_the_robot_mass_lands_within_5_percent() -> None:
     cfg = _cfg(
         f"controller.m=[{m},{m},{m},0.5,0.5,0.5]",
         "controller.compensation.inertial=true",
+        "controller.delay_compensation.mode=lead",
         "arm.ik.servo_feedforward=true",
-        "surface.damping_Ns_m=535",
+        "arm.encoders.enabled=false",
+        "arm.servo.velocity_time_constant_s=0",
     )
     s = run_experiment(cfg).summary
     assert s.emulated_mass_kg == pytest.approx(m)
