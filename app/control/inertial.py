@@ -88,19 +88,30 @@ class InertialCompensation:
         self._past.clear()
 
     def step(
-        self, frames: ArmFrames, p_W_B: np.ndarray, qd_rad_s: np.ndarray, com_W_rel_B: np.ndarray
+        self,
+        frames: ArmFrames,
+        p_W_B: np.ndarray,
+        qd_rad_s: np.ndarray,
+        com_W_rel_B: np.ndarray,
+        accel_W: np.ndarray | None = None,
     ) -> np.ndarray:
         """(6,) wrench to add to the sensor's wrench at B, in W [N, N m].
 
         frames: the arm's FK pass of this cycle; p_W_B (3,) [m]: B in W; qd_rad_s (7,):
         measured joint velocities [rad/s]; com_W_rel_B (3,): payload CoM relative to B, in W
-        [m]. Zero until a full window (and the alignment line) has been seen.
+        [m]. accel_W (6,): B's measured acceleration from elsewhere [m/s^2, rad/s^2] (the
+        encoder smoother the force predictor uses, so its put-back inertial force cancels
+        exactly); None: the difference of J qd. Zero until a full window (and the alignment
+        line) has been seen.
         """
-        twist = PA10Kinematics.jacobian_from_chain(frames, p_W_B) @ np.asarray(qd_rad_s, float)
-        self._twist.append(twist)
-        if len(self._twist) <= self.window:
-            return np.zeros(6)
-        accel = (self._twist[-1] - self._twist[0]) / (self.window * self.dt)
+        if accel_W is None:
+            J = PA10Kinematics.jacobian_from_chain(frames, p_W_B)
+            self._twist.append(J @ np.asarray(qd_rad_s, float))
+            if len(self._twist) <= self.window:
+                return np.zeros(6)
+            accel = (self._twist[-1] - self._twist[0]) / (self.window * self.dt)
+        else:
+            accel = np.asarray(accel_W, dtype=float)
         self._past.append((accel, np.asarray(com_W_rel_B, dtype=float).copy()))
         if len(self._past) <= self.lag_steps:
             return np.zeros(6)

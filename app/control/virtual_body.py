@@ -40,7 +40,7 @@ from app.maths import rotations as rot
 from app.maths.se3 import SE3
 from app.model.emulated import emulated_body
 from app.model.mount import MountPoses
-from app.model.pa10 import ArmFrames
+from app.model.pa10 import ArmFrames, PA10Kinematics
 
 Mode = Literal["hold", "prescribed", "emulate"]
 RAMP_REDISCRETIZE_CYCLES = 10
@@ -185,7 +185,11 @@ class AdmittanceInput:
             )
         if self.inertial is not None:
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
-            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel)
+            accel = None  # with the predictor: the same acceleration it put back
+            if self.predictor is not None and arm.qdd_rad_s2 is not None:
+                J = PA10Kinematics.jacobian_from_chain(arm.frames, p_W_B)
+                accel = J @ arm.qdd_rad_s2
+            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel, accel)
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
 
