@@ -11,6 +11,7 @@ import msgspec
 import pytest
 
 from app import config
+from app.analysis.report import write_report
 from app.cli import NO_GO_EXIT, main
 from app.engine.plan_run import PlanOutcome
 from app.experiments.execute import NoGo, execute_plan
@@ -41,7 +42,8 @@ def test_a_lab_execution_is_its_emulation_preview_and_is_logged(
 ) -> None:
     """Zero delay: the executed motion is the emulation preview's, bit for bit (errors 0,
     same touchdown); the log has every /preview/* channel, the plan attachment, begin
-    and both steps arrived with zero delay, and the comparison as written."""
+    and both steps arrived with zero delay, and the comparison as written; the report
+    has its predicted-vs-executed section and figure."""
     assert preview.verdict == "go"
     out = tmp_path / "lab.mcap"
     res = _execute(CFG, preview, out)
@@ -73,6 +75,10 @@ def test_a_lab_execution_is_its_emulation_preview_and_is_logged(
     assert len(err["t_s"]) >= 90 and float(err["position_error_m"].max()) == 0.0
     pred = log.series("/preview/predicted/emulation")
     assert len(pred["t_s"]) == len(preview.predicted["emulation"].trajectory.t_s)
+
+    html = write_report([log], tmp_path / "report").read_text()  # mgemu report's section
+    assert "quick_landing: predicted vs executed (completed)" in html
+    assert (tmp_path / "report" / "plan_0.png").is_file()
 
 
 def test_jitter_moves_each_step_by_its_delay_minus_begins(preview: PreviewResult) -> None:
