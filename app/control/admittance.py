@@ -41,6 +41,7 @@ from typing import Literal
 import numpy as np
 from scipy.linalg import expm
 
+from app.control import kernels
 from app.errors import ControllerError
 from app.maths.rotations import quat_conj, quat_exp, quat_log, quat_mul, quat_normalize
 
@@ -226,13 +227,18 @@ class AdmittanceController:
         dt: float,
         discretization: Discretization = "exact",
         rotation: bool = True,
+        compiled: bool = False,
     ) -> None:
+        """compiled: step with :func:`app.control.kernels.admittance_step` (the same maths,
+        compiled) instead of the numpy reference below."""
+        self._compiled = bool(compiled)
         self._dt = _check_dt(dt)
         _check_discretization(discretization)
         self._discretization: Discretization = discretization
         self._rotation = bool(rotation)
         self._M = self._build_matrix(params)
         self._params = params
+        self._mK = np.concatenate([params.m, params.K])
         self._u = np.zeros(18)  # [dx (6), v (6), q (6)]
         self._u_state, self._u_q = self._u[:12], self._u[12:]
         self.reset(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(6))
@@ -279,6 +285,7 @@ class AdmittanceController:
         self._u[:] = 0.0
         self._u[6:12] = twist0
         self._t_steps = 0
+        self._energy_J: float | None = None
         self._state = AdmittanceState(
             p_W=p0.copy(), quat_W=self._quat.copy(), v_W=twist0, dx=np.zeros(6), t_steps=0
         )
@@ -291,6 +298,17 @@ class AdmittanceController:
             raise ControllerError(
                 f"input wrench q_W is not finite: {q.tolist()}; the step was not taken"
             )
+        if self._compiled:
+            out = np.empty(12)
+            self._quat = self._quat.copy()  # earlier states keep theirs
+            self._energy_J = kernels.admittance_step(
+                self._M, self._u, self._quat, self._quat0_inv, self._rotation, self._mK, out
+            )
+            self._t_steps += 1
+            self._state = AdmittanceState(
+                self._p0 + out[:3], self._quat, out[6:], out[:6], self._t_steps
+            )
+            return self._state
         out = self._M @ self._u  # [dx_n (6), v_n (6)], a fresh array the state may share
         if self._rotation:  # out[3:6] - dx[3:6]: this step's rotation-vector increment
             delta = quat_exp(out[3:6] - self._u_state[3:6])
@@ -312,9 +330,13 @@ class AdmittanceController:
         M = self._build_matrix(params)
         self._M = M
         self._params = params
+        self._mK = np.concatenate([params.m, params.K])
+        self._energy_J = None
 
     def energy(self) -> float:
         r"""Virtual energy 1/2 sum m v^2 + 1/2 sum K dx^2 [J]."""
+        if self._energy_J is not None:  # the compiled step's, of the same state
+            return self._energy_J
         p = self._params
         dx, v = self._u[:6], self._u[6:12]
         return 0.5 * float(np.dot(p.m, v * v) + np.dot(p.K, dx * dx))

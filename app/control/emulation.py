@@ -17,12 +17,14 @@ link faults) zeroes the command when anything is wrong.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from app.config import Config
 from app.control.admittance import AdmittanceController, AdmittanceParams
+from app.control.compiled_cycle import CompiledStages
 from app.control.ik import DifferentialIK
 from app.control.safety import SafetyInputs, SafetyLimits, SafetySupervisor
 from app.control.tracking import Tracker, Tracking
@@ -75,8 +77,13 @@ class ControllerOutput:
 class EmulationController:
     """Input wrench, virtual body (eq. 1-3), tracking IK and the safety gate."""
 
-    def __init__(self, cfg: Config, safety: SafetySupervisor | None = None) -> None:
+    def __init__(
+        self, cfg: Config, safety: SafetySupervisor | None = None, compiled: bool = True
+    ) -> None:
+        """compiled: run the stages' compiled kernels (:mod:`app.control.kernels`, pinned
+        to the reference maths to 1e-12); False runs the Python reference itself."""
         self.cfg = cfg
+        self.compiled = compiled
         self.dt = cfg.loop.dt
         self.kin = PA10Kinematics.from_config(cfg.arm)
         self.mount = mount_from_config(cfg)
@@ -88,11 +95,16 @@ class EmulationController:
             C=np.asarray(cfg.controller.C, float),
         )
         admittance = AdmittanceController(
-            params, self.dt, cfg.controller.discretization, rotation=cfg.controller.rotation
+            params,
+            self.dt,
+            cfg.controller.discretization,
+            rotation=cfg.controller.rotation,
+            compiled=compiled,
         )
         inputs = AdmittanceInput(cfg, self.payload, params.m)
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
+        self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None
         self._last_seq = -1
         self._age = 0
 
@@ -198,7 +210,7 @@ class EmulationController:
             arm_status=arm.status,
             q_arm_rad=arm.q_rad,
             p_flange_W=T_W_F.p,
-            tip_speed_cmd_m_s=float(np.linalg.norm(tracking.twist_cmd_W[:3])),
+            tip_speed_cmd_m_s=math.hypot(*tracking.twist_cmd_W[:3].tolist()),
             qd_cmd_rad_s=tracking.ik.qd,
             command_acked=health.arm_command_acked,
         )
@@ -221,12 +233,19 @@ class EmulationController:
         wrench None (no sample yet) reads as NaN: the safety gate faults on it. health:
         the drivers' link accounting (a simulated rig loses nothing). t_s: cycle time [s].
         """
-        frames = self.kin.chain(arm.q_rad)
-        poses = self.mount.poses(frames.T_W_F)
         raw = wrench.wrench_S if wrench is not None else _NO_WRENCH
-        w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-        virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s))
-        tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
+        stages = self._stages
+        if stages is not None:
+            front = stages.front(arm.q_rad, raw, self.payload)
+            frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
+            virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s))
+            tracking = stages.track(arm.q_rad, front, virtual)
+        else:
+            frames = self.kin.chain(arm.q_rad)
+            poses = self.mount.poses(frames.T_W_F)
+            w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
+            virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s))
+            tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),

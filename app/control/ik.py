@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from app.control import kernels as k
 from app.errors import ControllerError
 from app.maths.rotations import matrix_to_rotvec
 from app.maths.se3 import SE3
@@ -290,6 +291,64 @@ class DifferentialIK:
         qd, scale = self._scale_to_limits(q, qd, dt, reasons)
         qd.flags.writeable = False
         return IKResult(qd, scale, bool(reasons), "; ".join(reasons), sigma_min, in_ws)
+
+    def kernel_params(self, dt: float, k_track_1_s: float, lead_s: float) -> np.ndarray:
+        """This solver's constants in :func:`app.control.kernels.track_ik`'s layout, with the
+        tracking gain [1/s] and lead [s] and the control period dt [s]."""
+        vecs = (
+            self.q_rest,
+            self._centre,
+            self._half_free,
+            self._zone_hi,
+            self._zone_lo,
+            self.q_min,
+            self.q_max,
+            self._inv_qd_max,
+            np.array([*self._ws_lo, *self._ws_hi, 0.0]),
+        )
+        scalars = (
+            0.0,
+            self.lam0_sq,
+            self.lam_max_sq,
+            self.eps_sq,
+            self.margin,
+            self._qd_peak,
+            float(dt),
+            float(k_track_1_s),
+            float(lead_s),
+            self.nullspace_gain,
+        )
+        return np.concatenate([*vecs, np.array(scalars)])
+
+    def result_of_kernel(
+        self, q: np.ndarray, twist: np.ndarray, p_tip_F: np.ndarray, dt: float, out: np.ndarray
+    ) -> IKResult:
+        """The IKResult of a :func:`app.control.kernels.track_ik` output block, with the
+        same reasons as :meth:`solve` (their text is built here, only when limited)."""
+        info = out[k.TRACK_INFO : k.TRACK_SIZE].tolist()
+        status = info[0]
+        if status == k.STATUS_BAD_INPUT:
+            return self._zero(self._invalid(q, twist, p_tip_F, dt) or "input magnitude overflows")
+        if status == k.STATUS_BAD_SOLUTION:
+            reason = self._invalid(q, twist, p_tip_F, dt)
+            return self._zero(reason or "singular solve: non-finite joint velocities")
+        sigma_min, scale, vel_scale, flags, removed, in_ws = info[1:7]
+        qd = out[k.TRACK_QD : k.TRACK_INFO]
+        qd.flags.writeable = False
+        if not removed and not flags and sigma_min * sigma_min >= self.eps_sq:
+            return IKResult(qd, scale, False, "", sigma_min, in_ws == 1.0)
+        bits = int(removed)
+        reasons: list[str] = []
+        if bits:
+            joints = ",".join(str(i + 1) for i in range(N_JOINTS) if bits >> i & 1)
+            reasons.append("joints " + joints + " held at limit margin")
+        if sigma_min * sigma_min < self.eps_sq:
+            reasons.append(f"near singularity (sigma_min={sigma_min:.3g})")
+        if int(flags) & k.FLAG_VELOCITY:
+            reasons.append(f"velocity limit (scale {vel_scale:.3g})")
+        if int(flags) & k.FLAG_POSITION:
+            reasons.append("position limit within one step")
+        return IKResult(qd, scale, bool(reasons), "; ".join(reasons), sigma_min, in_ws == 1.0)
 
     def _scale_to_limits(
         self, q: np.ndarray, qd: np.ndarray, dt: float, reasons: list[str]

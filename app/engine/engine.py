@@ -125,7 +125,9 @@ class Engine:
         self._close_recorder()
         if self.recording:
             self._open_recorder()
-        self.session = Session(self.cfg, recorder=self.recorder, keep_history=False)
+        self.session = Session(  # the live impact table reads the truth of every cycle
+            self.cfg, recorder=self.recorder, keep_history=False, truth_every_cycle=True
+        )
         self._events_seen = 0
         self.session.build()
         self._seen_state = ""

@@ -76,9 +76,13 @@ class Session:
         rig: Rig | None = None,
         recorder: Any | None = None,
         keep_history: bool = True,
+        truth_every_cycle: bool | None = None,
     ):
         """keep_history: keep every cycle in memory for the end-of-run summary (headless
-        runs); the interactive engine, which may run for hours, does not."""
+        runs); the interactive engine, which may run for hours, does not.
+        truth_every_cycle: read the rig's ground truth into every cycle record; None (the
+        default): when something uses it (a recorder or the history). Without it the
+        records carry no truth and the rig computes none (ask :meth:`truth`)."""
         self.cfg = cfg
         self.dt = cfg.loop.dt
         self.rig = rig if rig is not None else make_rig(cfg)
@@ -96,6 +100,9 @@ class Session:
         self.events: list[Event] = []
         self.history = History()
         self.keep_history = keep_history
+        self.truth_every_cycle = (
+            recorder is not None or keep_history if truth_every_cycle is None else truth_every_cycle
+        )
         self._tare: list[np.ndarray] = []
         self.cycle = 0
         """Control cycles stepped since start."""
@@ -103,6 +110,10 @@ class Session:
         self._started = False
         self._hold_seq = -1
         self._hold_age = 0
+        self._pulse_on: bool | None = None
+        """Whether the schedule's pulse was on at the last cycle (None: none yet)."""
+        self._pulse_to_reference = False
+        """The pulse changed since the reference world was last told."""
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -113,6 +124,7 @@ class Session:
         rig.start()
         self.cycle = 0
         self.t_s = self.schedule.t_begin
+        self._pulse_on = None  # the reset rig pushes nothing
         q = rig.arm.read().q_rad
         self.controller.hold(q)
         if self.recorder is not None:
@@ -242,16 +254,23 @@ class Session:
         raw = ws.wrench_S if ws is not None else np.full(6, np.nan)
         self._phase_inputs(t, arm.q_rad, raw)
         pulse = self.schedule.pulse(t)
-        if not self.rig.apply_external_wrench_W(pulse):
-            self.controller.external_W = pulse
+        sch = self.schedule
+        pulse_on = sch.pulse_start_s <= t < sch.pulse_end_s
+        if pulse_on != self._pulse_on:  # the rigs and the controller hold it until changed
+            self._pulse_on = pulse_on
+            self._pulse_to_reference = True
+            if not self.rig.apply_external_wrench_W(pulse):
+                self.controller.external_W = pulse
         out = self.controller.update(arm, ws, self.rig.health(), t)
         self.rig.arm.command(out.qd_cmd_rad_s)
         self.drain_safety_events()
         self.rig.advance(self.dt)
-        truth = self.rig.truth()
+        truth = self.rig.truth() if self.truth_every_cycle else None
         ref = None
         if self.reference is not None and self.controller.mode == "emulate":
-            self.reference.apply_external_wrench_W(pulse)
+            if self._pulse_to_reference:
+                self.reference.apply_external_wrench_W(pulse)
+                self._pulse_to_reference = False
             self.reference.step(self.dt)
             ref = self.reference.truth()
         sup = self.controller.safety

@@ -47,14 +47,15 @@ class ArmFrames:
     frames are built on first use.
     """
 
-    axes_W: Sequence[Vec3]
-    """Unit axis z_{i-1} of joints i = 1..7, in W [-]."""
-    origins_W: Sequence[Vec3]
-    """Point o_{i-1} on the axis of joints i = 1..7, in W [m]."""
+    axes_W: Sequence[Vec3] | np.ndarray
+    """Unit axis z_{i-1} of joints i = 1..7, in W [-] (or a (7, 3) array)."""
+    origins_W: Sequence[Vec3] | np.ndarray
+    """Point o_{i-1} on the axis of joints i = 1..7, in W [m] (or a (7, 3) array)."""
     T_W_F: SE3
     """Pose of the flange F in W."""
-    rows: Sequence[tuple[float, ...]] = field(repr=False)
-    """Frames 0..7, each the top three rows [R | p] of its matrix, row-major (12 floats)."""
+    rows: Sequence[tuple[float, ...]] | np.ndarray = field(repr=False)
+    """Frames 0..7, each the top three rows [R | p] of its matrix, row-major (12 floats)
+    (or an (8, 12) array)."""
 
     @cached_property
     def matrices(self) -> np.ndarray:
@@ -148,6 +149,11 @@ class PA10Kinematics:
             (_snap(math.cos(al)), _snap(math.sin(al)), float(a), float(d))
             for al, a, d in zip(self.alpha_rad, self.a_m, self.d_m, strict=True)
         ]
+
+    @property
+    def dh_constants(self) -> list[tuple[float, float, float, float]]:
+        """(cos alpha_i, sin alpha_i, a_i [m], d_i [m]) per joint, as the chain uses them."""
+        return list(self._consts)
 
     @classmethod
     def from_config(cls, arm_cfg: ArmConfig) -> PA10Kinematics:

@@ -13,10 +13,10 @@ Applied in this order to the true wrench of each cycle:
 
 from __future__ import annotations
 
-from collections import deque
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from app.config import SensorConfig
 
@@ -48,17 +48,15 @@ class SensorModel:
         self._noisy = bool(np.any(self.noise_std > 0))
         self.bias = np.asarray(sensor_cfg.bias_S, dtype=float)
         """(6,) offset the simulated electronics add (exercises tare and calibration)."""
-        self._biased = bool(self.bias.any())
         self._rng = np.random.default_rng(sensor_cfg.seed)
         self._noise_block = np.zeros((0, 6))
         self._noise_row = 0
-        self._fifo: deque[np.ndarray] = deque()
-
-    def _delayed(self, wrench_S: np.ndarray) -> np.ndarray:
-        if not self._fifo:
-            self._fifo.extend(wrench_S.copy() for _ in range(self.delay_samples))
-        self._fifo.append(wrench_S.copy())
-        return self._fifo.popleft()
+        self._fifo = np.zeros((self.delay_samples + 1, 6))
+        """Ring of the true wrenches over the delay (row _slot is written next)."""
+        self._slot = -1
+        """-1 before the first sample."""
+        self._no_noise = np.zeros(6)
+        _load()
 
     def _noise(self) -> np.ndarray:
         """Next (6,) noise sample; drawn in blocks of NOISE_BLOCK for speed."""
@@ -70,16 +68,55 @@ class SensorModel:
 
     def measure(self, true_wrench_S: np.ndarray) -> SensorReading:
         """One sample from the true wrench in S [N, N m] -> (measured wrench, status)."""
-        w = self._delayed(np.asarray(true_wrench_S, dtype=float).reshape(6))
-        if self._noisy:
-            w = w + self._noise()
-        if self._biased:
-            w = w + self.bias
-        w = np.rint(w * self._inv_resolution) * self.resolution
-        saturated = np.abs(w) >= self.range
-        if not saturated.any():
-            return SensorReading(w, 0)
-        status = STATUS_SATURATED
-        for k in np.flatnonzero(saturated):
-            status |= 1 << (STATUS_AXIS_SHIFT + int(k))
-        return SensorReading(np.minimum(np.maximum(w, -self.range), self.range), status)
+        w_true = np.asarray(true_wrench_S, dtype=float).reshape(6)
+        if self._slot < 0:  # the FIFO starts full of the first wrench
+            self._fifo[:] = w_true
+            self._slot = 0
+        noise = self._noise() if self._noisy else self._no_noise
+        out = np.empty(6)
+        status = _electronics(
+            w_true, self._fifo, self._slot, noise, self.bias, self._inv_resolution,
+            self.resolution, self.range, out,
+        )  # fmt: skip
+        self._slot = (self._slot + 1) % len(self._fifo)
+        return SensorReading(out, status)
+
+
+_loaded = False
+
+
+def _load() -> None:
+    """Load (or compile) the kernel once per process, before any cycle needs it."""
+    global _loaded
+    if not _loaded:
+        z = np.ones(6)
+        _electronics(z, np.zeros((1, 6)), 0, z, z, z, z, z, np.zeros(6))
+        _loaded = True
+
+
+@njit(cache=True, error_model="numpy")
+def _electronics(
+    w_true: np.ndarray,
+    fifo: np.ndarray,
+    slot: int,
+    noise: np.ndarray,
+    bias: np.ndarray,
+    inv_resolution: np.ndarray,
+    resolution: np.ndarray,
+    range_: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    """Steps 1-4 of the module docstring into out (6,); returns the status word.
+
+    fifo: (delay + 1, 6) ring of true wrenches; this one goes to row ``slot`` and the one
+    ``delay`` samples old is read from the next row."""
+    fifo[slot] = w_true
+    old = fifo[(slot + 1) % fifo.shape[0]]
+    status = 0
+    for i in range(6):
+        w = np.rint(((old[i] + noise[i]) + bias[i]) * inv_resolution[i]) * resolution[i]
+        if abs(w) >= range_[i]:
+            status |= STATUS_SATURATED | (1 << (STATUS_AXIS_SHIFT + i))
+            w = min(max(w, -range_[i]), range_[i])
+        out[i] = w
+    return status

@@ -59,19 +59,19 @@ class SimArm:
     def read(self) -> ArmState:
         """True joint angles [rad] and velocities [rad/s] now."""
         r = self._rig
-        return ArmState(
+        return ArmState(  # fancy indexing copies
             t_s=float(r.data.time),
-            q_rad=r.data.qpos[r.arm_qpos].copy(),
-            qd_rad_s=r.data.qvel[r.arm_dofs].copy(),
+            q_rad=r.qpos[r.arm_qpos],
+            qd_rad_s=r.qvel[r.arm_dofs],
             seq=r.cycle,
         )
 
     def command(self, qd_rad_s: np.ndarray) -> None:
         """Joint velocity command [rad/s] (7,); reaches the servo latency_cycles later."""
-        qd = np.asarray(qd_rad_s, dtype=float).reshape(7)
-        if not np.all(np.isfinite(qd)):
+        qd = np.array(qd_rad_s, dtype=float).reshape(7)
+        if not np.isfinite(qd).all():
             raise EmulatorError(f"arm command must be finite, got {qd}")
-        self.latest = qd.copy()
+        self.latest = qd
 
     def stop(self) -> None:
         """Zero the command at the servo now (bypasses the latency)."""
@@ -132,6 +132,11 @@ class SimRig:
         self.substeps = cfg.loop.physics_substeps
         self.model = mjcf.testbed_model(cfg)
         self.data = mujoco.MjData(self.model)
+        d = self.data
+        self.qpos, self.qvel, self._ctrl, self._sensordata = d.qpos, d.qvel, d.ctrl, d.sensordata
+        """Views of MuJoCo's arrays, read and written in place (they live as long as data)."""
+        self._warnings = tuple(d.warning[w] for w in _DIVERGENCE_WARNINGS)
+        """MuJoCo's counters of the warnings after which it reset the state (live views)."""
         m = self.model
         joints = [m.joint(f"arm_j{j + 1}").id for j in range(7)]
         self.arm_qpos = np.array([m.jnt_qposadr[j] for j in joints])
@@ -153,6 +158,8 @@ class SimRig:
         self.sensor = SimSensor(self)
         self._started = False
         self._bad_qacc = 0
+        self.truth_reads = 0
+        """Calls of truth() so far (each costs a kinematics pass and the contact forces)."""
 
     # ------------------------------------------------------------------ Rig protocol
     def start(self) -> None:
@@ -168,15 +175,17 @@ class SimRig:
                 f"advance({dt_s}): must be a multiple of the control period {self.dt}"
             )
         m, d = self.model, self.data
+        push = bool(self._wrench_ext_W.any())
         for _ in range(n):
             self.set_servo(self.arm.next_applied())
             for _ in range(self.substeps):
-                if self._wrench_ext_W.any():
+                if push:
                     self._apply_external()
                 mujoco.mj_step(m, d)
             self.cycle += 1
             self.sensor.acquire()
-        bad = sum(int(d.warning[w].number) for w in _DIVERGENCE_WARNINGS)
+        a, b, c = self._warnings
+        bad = a.number + b.number + c.number
         if bad != self._bad_qacc:
             self._bad_qacc = bad
             raise EmulatorError(
@@ -187,7 +196,9 @@ class SimRig:
         return float(d.time)
 
     def truth(self) -> RigTruth:
-        """Ground truth of the payload, the arm's true joint angles and the feet."""
+        """Ground truth of the payload, the arm's true joint angles and the feet (computed
+        on each call: the session asks only when it logs, keeps or shows it)."""
+        self.truth_reads += 1
         return RigTruth(
             robot=read_body_truth(self.model, self.data, self.ids),
             q_arm_rad=self.data.qpos[self.arm_qpos].copy(),
@@ -205,8 +216,8 @@ class SimRig:
     # ------------------------------------------------------------------ plant access
     def set_servo(self, qd_rad_s: np.ndarray) -> None:
         """Velocity setpoint of both halves of each joint's PI servo [rad/s]."""
-        self.data.ctrl[self._ctrl_v] = qd_rad_s
-        self.data.ctrl[self._ctrl_p] = qd_rad_s
+        self._ctrl[self._ctrl_v] = qd_rad_s
+        self._ctrl[self._ctrl_p] = qd_rad_s
 
     def true_wrench_S(self) -> np.ndarray:
         """Wrench the payload applies to the sensor, about ft_site, in S (ATI) [N, N m].
@@ -214,7 +225,7 @@ class SimRig:
         MuJoCo's force/torque sensors give the parent's action on the child (the sensor on
         the payload), so the sign is flipped (pinned by tests/sim/test_testbed.py).
         """
-        return -self.data.sensordata[self._sens_idx]
+        return -self._sensordata[self._sens_idx]
 
     def apply_external_wrench_W(self, wrench_W: np.ndarray) -> bool:
         """External push (force [N], torque [N m]) at B's origin, in W, until changed."""

@@ -1,0 +1,90 @@
+"""The compiled stages of one control cycle, behind the reference stages' own types.
+
+:class:`CompiledStages` packs the constants of the arm, the mount, the payload and the IK
+once into the fixed arrays :mod:`app.control.kernels` reads, runs the front end (FK, mount
+poses, contact wrench, Jacobian of B) and the tracking + IK stage, and hands back the same
+:class:`~app.model.pa10.ArmFrames`, :class:`~app.model.mount.MountPoses` and
+:class:`~app.control.tracking.Tracking` the reference stages return (their arrays are
+views into one fresh block per stage and cycle: safe to keep).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from app.control import kernels as k
+from app.control.ik import DifferentialIK
+from app.control.tracking import Tracker, Tracking
+from app.control.virtual_body import VirtualStep
+from app.control.wrench import G_W, PayloadModel
+from app.maths.se3 import SE3
+from app.model.mount import Mount, MountPoses
+from app.model.pa10 import ArmFrames, PA10Kinematics
+
+
+class FrontEnd(NamedTuple):
+    """Stage 1's results for one cycle."""
+
+    frames: ArmFrames
+    poses: MountPoses
+    wrench_B_W: np.ndarray
+    """(6,) compensated contact wrench at B in W [N, N m]."""
+    block: np.ndarray
+    """The kernel's output block (the Jacobian of B for stage 3)."""
+
+
+def geometry_params(kin: PA10Kinematics, mount: Mount) -> np.ndarray:
+    """(GEOM_SIZE,) the DH constants, base height and the mount's T_F_S, T_F_B."""
+    consts = [c for joint in kin.dh_constants for c in joint]
+    T = [np.hstack([t.R, t.p[:, None]]).reshape(-1) for t in (mount.T_F_S, mount.T_F_B)]
+    return np.concatenate([np.array(consts), [kin.base_height_m], *T])
+
+
+def payload_params(payload: PayloadModel, g_W: np.ndarray = G_W) -> np.ndarray:
+    """(PAYLOAD_SIZE,) the payload's bias, gravity map and g_W."""
+    return np.concatenate([payload.bias_S, payload._gravity_map.reshape(-1), g_W])
+
+
+class CompiledStages:
+    """Stages 1 and 3 of :class:`~app.control.emulation.EmulationController`, compiled."""
+
+    def __init__(self, kin: PA10Kinematics, mount: Mount, tracker: Tracker) -> None:
+        k.load()
+        self._geom = geometry_params(kin, mount)
+        self._tracker = tracker
+        self._ik: DifferentialIK = tracker.ik
+        self._ik_params = tracker.ik.kernel_params(tracker.dt, tracker.k_track_1_s, tracker.lead_s)
+        self._payload: PayloadModel | None = None
+        self._payload_params = np.zeros(k.PAYLOAD_SIZE)
+        self._virt = np.empty(k.VIRT_SIZE)
+
+    def front(self, q: np.ndarray, raw_S: np.ndarray, payload: PayloadModel) -> FrontEnd:
+        """FK, mount poses, the contact wrench at B and the Jacobian of B (one kernel)."""
+        if payload is not self._payload:  # a new tare or calibration
+            self._payload_params = payload_params(payload)
+            self._payload = payload
+        block = np.empty(k.FRONT_SIZE)
+        k.front_end(q, raw_S, self._geom, self._payload_params, block)
+        rows = block[k.FRONT_ROWS : k.FRONT_S].reshape(8, 3, 4)
+        S = block[k.FRONT_S : k.FRONT_B].reshape(3, 4)
+        B = block[k.FRONT_B : k.FRONT_WRENCH].reshape(3, 4)
+        flange = rows[7]
+        T_W_F = SE3(flange[:, :3], flange[:, 3])
+        frames = ArmFrames(rows[:7, :, 2], rows[:7, :, 3], T_W_F, rows.reshape(8, 12))
+        poses = MountPoses(T_W_F, SE3(S[:, :3], S[:, 3]), SE3(B[:, :3], B[:, 3]))
+        return FrontEnd(frames, poses, block[k.FRONT_WRENCH : k.FRONT_J], block)
+
+    def track(self, q: np.ndarray, front: FrontEnd, virtual: VirtualStep) -> Tracking:
+        """Tracking twist and differential IK of B (one kernel)."""
+        v = self._virt
+        v[0:3] = virtual.p_W
+        v[3:7] = virtual.quat_W
+        v[7:13] = virtual.twist_W
+        v[13:19] = virtual.accel_W
+        out = np.empty(k.TRACK_SIZE)
+        k.track_ik(q, front.block, v, self._ik_params, out)
+        twist = out[k.TRACK_TWIST : k.TRACK_QD]
+        t = self._tracker
+        return Tracking(twist, self._ik.result_of_kernel(q, twist, t.p_F_B, t.dt, out))

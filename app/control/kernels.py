@@ -1,0 +1,573 @@
+r"""The control cycle's compiled stages (numba): the same maths as the reference modules.
+
+Every stage of one cycle that the reference Python code (:mod:`app.model.pa10`,
+:mod:`app.control.wrench`, :mod:`app.control.admittance`, :mod:`app.control.tracking`,
+:mod:`app.control.ik`) does with small numpy temporaries and Python floats runs here as
+one compiled function on fixed-size float64 arrays, writing into arrays the caller owns:
+
+1. :func:`front_end`: forward kinematics (the DH chain), the mount's sensor and base
+   poses, the compensated contact wrench at B and the Jacobian of B;
+2. :func:`admittance_step`: eq. (1)'s linear step and the orientation update;
+3. :func:`track_ik`: the tracking twist and the differential IK with its limits.
+
+The stages are pure functions of their arguments (no globals, no I/O), compiled once and
+cached on disk (``cache=True``: the first start of a new version compiles, later ones
+load; :func:`load` does it before the first cycle). Floating-point errors follow numpy
+(``error_model="numpy"``: 1/0 is inf, as in the reference, never an exception). Each is
+pinned to its reference to 1e-12 on random states (tests/control/test_kernels.py), so the
+two cannot drift; the reference stays the readable specification, and
+``EmulationController(cfg, compiled=False)`` runs it.
+
+Layouts (row-major, SI units) are fixed by the constants below; :class:`FrontLayout`
+names the slices of :func:`front_end`'s output.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+N_JOINTS = 7
+
+# ---------------------------------------------------------------------- layouts
+
+FRONT_ROWS = 0
+"""front_end output: frames 0..7 as [R | p] rows (8, 12) ..."""
+FRONT_S = 96
+"""... the sensor pose [R | p] (12) ..."""
+FRONT_B = 108
+"""... the base pose [R | p] (12) ..."""
+FRONT_WRENCH = 120
+"""... the compensated contact wrench at B in W (6) ..."""
+FRONT_J = 126
+"""... and the Jacobian of B (6, 7)."""
+FRONT_SIZE = 168
+
+GEOM_SIZE = 4 * N_JOINTS + 1 + 12 + 12
+"""Geometry parameters: (cos alpha, sin alpha, a, d) per joint, base height, T_F_S, T_F_B."""
+PAYLOAD_SIZE = 6 + 18 + 3
+"""Payload parameters: bias_S (6), gravity map (6, 3), g_W (3)."""
+
+VIRT_SIZE = 3 + 4 + 6 + 6
+"""Virtual body for tracking: p_W (3), quat_W (4), twist_W (6), accel_W (6)."""
+IK_VEC = 9
+"""IK parameters: nine (7,) vectors (q_rest, centre, half_free, zone_hi, zone_lo, q_min,
+q_max, inv_qd_max, workspace box lo/hi in the first three of the last) ..."""
+IK_SCALARS = 10
+"""... then k_ns, lam0^2, lam_max^2, eps^2, margin, qd_peak, dt, k_track, lead, ns_gain."""
+IK_SIZE = IK_VEC * N_JOINTS + IK_SCALARS
+
+TRACK_TWIST = 0
+TRACK_QD = 6
+TRACK_INFO = 13
+"""track_ik output: twist (6), qd (7), info: status, sigma_min, scale, velocity scale,
+flags (1 velocity limit, 2 position step), removed-joint bits, in workspace."""
+TRACK_SIZE = 20
+STATUS_OK = 0.0
+STATUS_BAD_INPUT = 1.0
+STATUS_BAD_SOLUTION = 2.0
+FLAG_VELOCITY = 1
+FLAG_POSITION = 2
+
+STEP_SAFETY = 1.0 - 1e-9
+"""As app.control.ik: stop this fraction of the way to a limit (rounding margin)."""
+SMALL_ANGLE = 1e-6
+SMALL_SIN = 1e-8
+"""As app.maths.rotations: series forms of exp and log below these."""
+
+
+class FrontLayout(NamedTuple):
+    """Named views into one front_end output block."""
+
+    rows: np.ndarray
+    """(8, 3, 4) [R | p] of frames 0..7 in W."""
+    S: np.ndarray
+    """(3, 4) sensor pose in W."""
+    B: np.ndarray
+    """(3, 4) base pose in W."""
+    wrench_B_W: np.ndarray
+    """(6,) compensated contact wrench at B in W [N, N m]."""
+    J_B: np.ndarray
+    """(6, 7) geometric Jacobian of B's origin, [linear; angular] in W."""
+
+    @staticmethod
+    def of(block: np.ndarray) -> FrontLayout:
+        return FrontLayout(
+            block[FRONT_ROWS:FRONT_S].reshape(8, 3, 4),
+            block[FRONT_S:FRONT_B].reshape(3, 4),
+            block[FRONT_B:FRONT_WRENCH].reshape(3, 4),
+            block[FRONT_WRENCH:FRONT_J],
+            block[FRONT_J:FRONT_SIZE].reshape(6, N_JOINTS),
+        )
+
+
+# ---------------------------------------------------------------------- rotations
+
+
+@njit(cache=True, error_model="numpy")
+def _quat_normalize(q: np.ndarray) -> None:  # pragma: no cover - compiled
+    inv = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] *= inv
+
+
+@njit(cache=True, error_model="numpy")
+def _quat_mul(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    aw, ax, ay, az = a[0], a[1], a[2], a[3]
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
+    out[0] = aw * bw - ax * bx - ay * by - az * bz
+    out[1] = aw * bx + ax * bw + ay * bz - az * by
+    out[2] = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+
+
+@njit(cache=True, error_model="numpy")
+def _quat_exp(x: float, y: float, z: float, out: np.ndarray) -> None:  # pragma: no cover
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < SMALL_ANGLE:
+        s = 0.5 - angle * angle / 48.0
+        c = 1.0 - angle * angle / 8.0
+    else:
+        s = math.sin(0.5 * angle) / angle
+        c = math.cos(0.5 * angle)
+    out[0], out[1], out[2], out[3] = c, s * x, s * y, s * z
+
+
+@njit(cache=True, error_model="numpy")
+def _quat_log(q: np.ndarray, out: np.ndarray, o: int) -> None:  # pragma: no cover
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < SMALL_SIN:
+        factor = 2.0 / w
+    else:
+        factor = 2.0 * math.atan2(n, w) / n
+    out[o], out[o + 1], out[o + 2] = factor * x, factor * y, factor * z
+
+
+@njit(cache=True, error_model="numpy")
+def _matrix_to_quat(m: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """Shepperd's method, w >= 0 (app.maths.rotations.matrix_to_quat)."""
+    m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
+    m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
+    m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
+    tr = m00 + m11 + m22
+    if tr >= max(m00, m11, m22):
+        s = 2.0 * math.sqrt(1.0 + tr)
+        out[0], out[1], out[2], out[3] = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        out[0], out[1], out[2], out[3] = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        out[0], out[1], out[2], out[3] = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        out[0], out[1], out[2], out[3] = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    _quat_normalize(out)
+    if out[0] < 0.0:
+        for i in range(4):
+            out[i] = -out[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _quat_to_matrix(q: np.ndarray, R: np.ndarray) -> None:  # pragma: no cover
+    """Rotation matrix of a quaternion, normalized first (app.maths.rotations)."""
+    inv = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w, x, y, z = q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+
+
+# ---------------------------------------------------------------------- stage 1
+
+
+@njit(cache=True, error_model="numpy")
+def _compose(A: np.ndarray, Bm: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover
+    """[R | p] of T_A_C = T_A_B T_B_C, all (3, 4)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * Bm[0, j] + A[i, 1] * Bm[1, j] + A[i, 2] * Bm[2, j]
+        out[i, 3] = A[i, 3] + (A[i, 0] * Bm[0, 3] + A[i, 1] * Bm[1, 3] + A[i, 2] * Bm[2, 3])
+
+
+@njit(cache=True, error_model="numpy")
+def front_end(
+    q: np.ndarray, raw_S: np.ndarray, geom: np.ndarray, payload: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""Stage 1 into ``out`` (FRONT_SIZE,): FK chain, mount poses, wrench at B, J of B.
+
+    q: (7,) joint angles [rad]. raw_S: (6,) raw sensor wrench [N, N m] (NaN stays NaN).
+    geom: (GEOM_SIZE,) DH constants, base height, T_F_S, T_F_B. payload: (PAYLOAD_SIZE,).
+    Same operations in the same order as PA10Kinematics.chain, Mount.poses,
+    contact_wrench_B_W and PA10Kinematics.jacobian_from_chain.
+    """
+    rows = out[FRONT_ROWS:FRONT_S].reshape(8, 3, 4)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    px, py, pz = 0.0, 0.0, geom[4 * N_JOINTS]
+    for k in range(8):
+        if k > 0:
+            ca, sa, a, d = geom[4 * k - 4], geom[4 * k - 3], geom[4 * k - 2], geom[4 * k - 1]
+            c, s = math.cos(q[k - 1]), math.sin(q[k - 1])
+            x0, x1, x2 = c * r00 + s * r01, c * r10 + s * r11, c * r20 + s * r21
+            u0, u1, u2 = c * r01 - s * r00, c * r11 - s * r10, c * r21 - s * r20
+            px += a * x0 + d * r02
+            py += a * x1 + d * r12
+            pz += a * x2 + d * r22
+            r01, r11, r21 = ca * u0 + sa * r02, ca * u1 + sa * r12, ca * u2 + sa * r22
+            r02, r12, r22 = ca * r02 - sa * u0, ca * r12 - sa * u1, ca * r22 - sa * u2
+            r00, r10, r20 = x0, x1, x2
+        f = rows[k]
+        f[0, 0], f[0, 1], f[0, 2], f[0, 3] = r00, r01, r02, px
+        f[1, 0], f[1, 1], f[1, 2], f[1, 3] = r10, r11, r12, py
+        f[2, 0], f[2, 1], f[2, 2], f[2, 3] = r20, r21, r22, pz
+    g0 = 4 * N_JOINTS + 1
+    S = out[FRONT_S:FRONT_B].reshape(3, 4)
+    B = out[FRONT_B:FRONT_WRENCH].reshape(3, 4)
+    _compose(rows[7], geom[g0 : g0 + 12].reshape(3, 4), S)
+    _compose(rows[7], geom[g0 + 12 : g0 + 24].reshape(3, 4), B)
+    # Wrench: raw - (bias + G (g_W R_W_S)), then about B and into W.
+    gmap = payload[6:24].reshape(6, 3)
+    gx = payload[24] * S[0, 0] + payload[25] * S[1, 0] + payload[26] * S[2, 0]
+    gy = payload[24] * S[0, 1] + payload[25] * S[1, 1] + payload[26] * S[2, 1]
+    gz = payload[24] * S[0, 2] + payload[25] * S[1, 2] + payload[26] * S[2, 2]
+    w = np.empty(6)
+    for i in range(6):
+        w[i] = raw_S[i] - (payload[i] + (gmap[i, 0] * gx + gmap[i, 1] * gy + gmap[i, 2] * gz))
+    wr = out[FRONT_WRENCH:FRONT_J]
+    for i in range(3):
+        wr[i] = S[i, 0] * w[0] + S[i, 1] * w[1] + S[i, 2] * w[2]
+    dx, dy, dz = S[0, 3] - B[0, 3], S[1, 3] - B[1, 3], S[2, 3] - B[2, 3]
+    cx = dy * wr[2] - dz * wr[1]
+    cy = dz * wr[0] - dx * wr[2]
+    cz = dx * wr[1] - dy * wr[0]
+    for i in range(3):
+        wr[3 + i] = S[i, 0] * w[3] + S[i, 1] * w[4] + S[i, 2] * w[5]
+    wr[3] += cx
+    wr[4] += cy
+    wr[5] += cz
+    # Jacobian of B: J_i = [z_{i-1} x (p_B - o_{i-1}); z_{i-1}].
+    J = out[FRONT_J:FRONT_SIZE].reshape(6, N_JOINTS)
+    tx, ty, tz = B[0, 3], B[1, 3], B[2, 3]
+    for i in range(N_JOINTS):
+        f = rows[i]
+        zx, zy, zz = f[0, 2], f[1, 2], f[2, 2]
+        rx, ry, rz = tx - f[0, 3], ty - f[1, 3], tz - f[2, 3]
+        J[0, i] = zy * rz - zz * ry
+        J[1, i] = zz * rx - zx * rz
+        J[2, i] = zx * ry - zy * rx
+        J[3, i], J[4, i], J[5, i] = zx, zy, zz
+
+
+# ---------------------------------------------------------------------- stage 2
+
+
+@njit(cache=True, error_model="numpy")
+def admittance_step(
+    M: np.ndarray,
+    u: np.ndarray,
+    quat: np.ndarray,
+    quat0_inv: np.ndarray,
+    rotation: bool,
+    mK: np.ndarray,
+    out: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """Eq. (1)'s step: out (12,) = M (12, 18) u (18,) = [dx_n, v_n]; with rotation the
+    orientation quat (4,) advances in place and out[3:6] becomes log(quat quat0^-1); u's
+    state part becomes out (AdmittanceController.step). Returns the energy of the new
+    state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K)."""
+    for i in range(12):
+        acc = 0.0
+        for j in range(18):
+            acc += M[i, j] * u[j]
+        out[i] = acc
+    if rotation:
+        delta = np.empty(4)
+        tmp = np.empty(4)
+        _quat_exp(out[3] - u[3], out[4] - u[4], out[5] - u[5], delta)
+        _quat_mul(delta, quat, tmp)
+        _quat_normalize(tmp)
+        quat[:] = tmp
+        _quat_mul(quat, quat0_inv, tmp)
+        _quat_log(tmp, out, 3)
+    u[:12] = out
+    ev = 0.0
+    ex = 0.0
+    for i in range(6):
+        ev += mK[i] * (out[6 + i] * out[6 + i])
+        ex += mK[6 + i] * (out[i] * out[i])
+    return 0.5 * (ev + ex)
+
+
+# ---------------------------------------------------------------------- stage 3
+
+
+JACOBI_SWEEPS = 30
+"""Most sweeps of the cyclic Jacobi eigensolver (a 6 x 6 converges in 5-8)."""
+JACOBI_TOL = 2.3e-16
+"""An off-diagonal entry below this times the trace counts as zero (machine epsilon: the
+rounding level; the eigenvalues it leaves out are of its square over their gap)."""
+
+
+@njit(cache=True, error_model="numpy")
+def _sym_eig(A: np.ndarray, s: np.ndarray, U: np.ndarray) -> None:  # pragma: no cover
+    """Eigenvalues s (n,) ascending and eigenvectors U (n, n) (columns) of the symmetric
+    A (n, n), which is overwritten: cyclic Jacobi rotations (as LAPACK's to ~1e-15)."""
+    n = A.shape[0]
+    trace = 0.0
+    for i in range(n):
+        trace += abs(A[i, i])
+        for j in range(n):
+            U[i, j] = 1.0 if i == j else 0.0
+    tol = JACOBI_TOL * trace
+    for _ in range(JACOBI_SWEEPS):
+        rotated = False
+        for pp in range(n - 1):
+            for qq in range(pp + 1, n):
+                apq = A[pp, qq]
+                app, aqq = A[pp, pp], A[qq, qq]
+                if abs(apq) <= tol:
+                    A[pp, qq] = A[qq, pp] = 0.0
+                    continue
+                rotated = True
+                theta = (aqq - app) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                sn = t * c
+                for r in range(n):
+                    arp, arq = A[r, pp], A[r, qq]
+                    A[r, pp] = c * arp - sn * arq
+                    A[r, qq] = sn * arp + c * arq
+                for r in range(n):
+                    apr, aqr = A[pp, r], A[qq, r]
+                    A[pp, r] = c * apr - sn * aqr
+                    A[qq, r] = sn * apr + c * aqr
+                for r in range(n):
+                    urp, urq = U[r, pp], U[r, qq]
+                    U[r, pp] = c * urp - sn * urq
+                    U[r, qq] = sn * urp + c * urq
+        if not rotated:
+            break
+    for i in range(n):
+        s[i] = A[i, i]
+    for i in range(1, n):  # insertion sort, ascending, columns of U along
+        j = i
+        while j > 0 and s[j - 1] > s[j]:
+            s[j - 1], s[j] = s[j], s[j - 1]
+            for r in range(n):
+                U[r, j - 1], U[r, j] = U[r, j], U[r, j - 1]
+            j -= 1
+
+
+@njit(cache=True, error_model="numpy")
+def _dls(
+    J: np.ndarray, e: np.ndarray, lam0_sq: float, lam_max_sq: float, eps_sq: float, dq: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """dq = J^# e with per-direction adaptive damping (DifferentialIK._dls); sigma_min."""
+    m, n = J.shape
+    A = np.empty((m, m))
+    for i in range(m):
+        for j in range(i, m):
+            acc = 0.0
+            for c in range(n):
+                acc += J[i, c] * J[j, c]
+            A[i, j] = A[j, i] = acc
+    s = np.empty(m)
+    U = np.empty((m, m))
+    _sym_eig(A, s, U)
+    s_min = s[0]
+    w = np.empty(m)
+    if s_min >= eps_sq and s_min > 0.0:
+        for i in range(m):
+            w[i] = 1.0 / (s[i] + lam0_sq)
+    else:
+        s_min = max(s_min, 0.0)
+        for i in range(m):
+            si = max(s[i], 0.0)
+            grow = max(1.0 - si / eps_sq, 0.0) if eps_sq > 0.0 else 0.0
+            w[i] = 1.0 / (si + lam0_sq + lam_max_sq * grow)
+    y = np.empty(m)
+    for i in range(m):
+        acc = 0.0
+        for r in range(m):
+            acc += U[r, i] * e[r]
+        y[i] = w[i] * acc
+    x = np.empty(m)
+    for r in range(m):
+        acc = 0.0
+        for i in range(m):
+            acc += U[r, i] * y[i]
+        x[r] = acc
+    for c in range(n):
+        acc = 0.0
+        for r in range(m):
+            acc += J[r, c] * x[r]
+        dq[c] = acc
+    return math.sqrt(s_min)
+
+
+@njit(cache=True, error_model="numpy")
+def track_ik(
+    q: np.ndarray, front: np.ndarray, virt: np.ndarray, p: np.ndarray, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    r"""Stage 3 into ``out`` (TRACK_SIZE,): tracking twist (tracking_twist_W) and the
+    differential IK of B (DifferentialIK.solve with the front end's Jacobian).
+
+    q: (7,) [rad]. front: a front_end block. virt: (VIRT_SIZE,) the virtual body.
+    p: (IK_SIZE,) parameters.
+    """
+    n = N_JOINTS
+    q_rest, centre, half_free = p[0:n], p[n : 2 * n], p[2 * n : 3 * n]
+    zone_hi, zone_lo = p[3 * n : 4 * n], p[4 * n : 5 * n]
+    q_min, q_max, inv_qd_max = p[5 * n : 6 * n], p[6 * n : 7 * n], p[7 * n : 8 * n]
+    box = p[8 * n : 9 * n]
+    s0 = IK_VEC * n
+    lam0_sq, lam_max_sq, eps_sq = p[s0 + 1], p[s0 + 2], p[s0 + 3]
+    margin, qd_peak, dt = p[s0 + 4], p[s0 + 5], p[s0 + 6]
+    k_track, lead, ns_gain = p[s0 + 7], p[s0 + 8], p[s0 + 9]
+    B = front[FRONT_B:FRONT_WRENCH].reshape(3, 4)
+    J = front[FRONT_J:FRONT_SIZE].reshape(6, n)
+    F = front[FRONT_ROWS:FRONT_S].reshape(8, 3, 4)[7]
+    twist = out[TRACK_TWIST:TRACK_QD]
+    qd = out[TRACK_QD:TRACK_INFO]
+    info = out[TRACK_INFO:TRACK_SIZE]
+    # Tracking twist: v + lead a + k [p_v - p_B; log(R_v R_B^T)].
+    R_v = np.empty((3, 3))
+    _quat_to_matrix(virt[3:7], R_v)
+    E = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = R_v[i, 0] * B[j, 0] + R_v[i, 1] * B[j, 1] + R_v[i, 2] * B[j, 2]
+    qe = np.empty(4)
+    _matrix_to_quat(E, qe)
+    e = np.empty(6)
+    for i in range(3):
+        e[i] = virt[i] - B[i, 3]
+    _quat_log(qe, e, 3)
+    for i in range(6):
+        twist[i] = virt[7 + i] + lead * virt[13 + i] + k_track * e[i]
+    info[:] = 0.0
+    x, y, zf = F[0, 3], F[1, 3], F[2, 3]
+    inside = box[0] <= x <= box[3] and box[1] <= y <= box[4] and box[2] <= zf <= box[5]
+    info[6] = 1.0 if inside else 0.0
+    total = 0.0
+    for i in range(n):
+        total += q[i]
+    for i in range(6):
+        total += twist[i]
+    if not (math.isfinite(total + dt) and dt > 0.0):
+        qd[:] = 0.0
+        info[0] = STATUS_BAD_INPUT
+        return
+    # Steps 1-3: null-space pull, DLS, removal of joints moving out of a margin zone.
+    z = np.empty(n)
+    in_zone = False
+    for i in range(n):
+        z[i] = ns_gain * (q_rest[i] - q[i])
+        if abs(q[i] - centre[i]) - half_free[i] >= 0.0:
+            in_zone = True
+    Jm = J.copy()
+    dq = np.empty(n)
+    removed = 0
+    sigma_min = 0.0
+    r = np.empty(6)
+    for _ in range(n + 1):
+        for i in range(6):
+            acc = 0.0
+            for c in range(n):
+                acc += Jm[i, c] * z[c]
+            r[i] = twist[i] - acc
+        sigma_min = _dls(Jm, r, lam0_sq, lam_max_sq, eps_sq, dq)
+        for i in range(n):
+            qd[i] = z[i] + dq[i]
+        if not in_zone:
+            break
+        outward = 0
+        for i in range(n):
+            up = q[i] >= zone_hi[i] and qd[i] > 0.0
+            lo = q[i] <= zone_lo[i] and qd[i] < 0.0
+            if up or lo:
+                outward |= 1 << i
+        if outward == 0:
+            break
+        removed |= outward
+        for i in range(n):
+            if outward & (1 << i):
+                z[i] = 0.0
+                for k in range(6):
+                    Jm[k, i] = 0.0
+    sq = 0.0
+    for i in range(n):
+        sq += qd[i] * qd[i]
+    if not math.isfinite(sq):
+        qd[:] = 0.0
+        info[0] = STATUS_BAD_SOLUTION
+        return
+    # Steps 4-5: uniform scaling into the velocity and position limits.
+    ratio = 0.0
+    for i in range(n):
+        ratio = max(ratio, abs(qd[i] * inv_qd_max[i]))
+    scale = 1.0
+    flags = 0
+    if ratio > 1.0:
+        scale = 1.0 / ratio
+        info[3] = scale
+        for i in range(n):
+            qd[i] = qd[i] * scale
+        flags |= FLAG_VELOCITY
+    step_scale = 1.0
+    if not dt * qd_peak < margin:
+        frac = math.inf
+        hit = False
+        for i in range(n):
+            step = qd[i] * dt
+            q_next = q[i] + step
+            if step > 0.0 and q_next > q_max[i]:
+                frac = min(frac, (q_max[i] - q[i]) / step)
+                hit = True
+            elif step < 0.0 and q_next < q_min[i]:
+                frac = min(frac, (q_min[i] - q[i]) / step)
+                hit = True
+        if hit:
+            step_scale = min(max(frac, 0.0), 1.0) * STEP_SAFETY
+    if step_scale < 1.0:
+        for i in range(n):
+            qd[i] = qd[i] * step_scale
+        scale *= step_scale
+        flags |= FLAG_POSITION
+    info[0] = STATUS_OK
+    info[1] = sigma_min
+    info[2] = scale
+    info[4] = flags
+    info[5] = removed
+
+
+_loaded = False
+
+
+def load() -> None:
+    """Load (or at the first start, compile) every kernel now, once per process, so that
+    no control cycle pays for it (a real-time loop would miss its deadlines)."""
+    global _loaded
+    if _loaded:
+        return
+    q, raw = np.zeros(N_JOINTS), np.zeros(6)
+    geom, payload = np.zeros(GEOM_SIZE), np.zeros(PAYLOAD_SIZE)
+    front = np.zeros(FRONT_SIZE)
+    front_end(q, raw, geom, payload, front)
+    quat = np.array([1.0, 0.0, 0.0, 0.0])
+    admittance_step(np.zeros((12, 18)), np.zeros(18), quat, quat.copy(), True, np.zeros(12),
+                    np.zeros(12))  # fmt: skip
+    virt = np.zeros(VIRT_SIZE)
+    virt[3] = 1.0
+    params = np.zeros(IK_SIZE)
+    params[IK_VEC * N_JOINTS + 6] = 1e-3  # dt
+    track_ik(q, front, virt, params, np.zeros(TRACK_SIZE))
+    _loaded = True

@@ -1,0 +1,234 @@
+"""The compiled cycle (app.control.kernels) against the Python reference maths, to 1e-12."""
+
+import math
+import re
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app import config
+from app.control.admittance import AdmittanceController, AdmittanceParams
+from app.control.compiled_cycle import CompiledStages
+from app.control.emulation import EmulationController
+from app.control.ik import IKResult
+from app.control.virtual_body import VirtualStep
+from app.control.wrench import PayloadModel, contact_wrench_B_W
+from app.maths.rotations import quat_normalize
+from app.types.rig import ArmState, DriverHealth, WrenchSample
+
+CFG = config.load("astro_landing")
+TOL = {"rtol": 1e-12, "atol": 1e-12}
+SETTINGS = settings(max_examples=60, deadline=None)
+
+seeds = st.integers(min_value=0, max_value=2**32 - 1)
+
+
+def _close(a, b):
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), **TOL)
+
+
+@pytest.fixture(scope="module")
+def ctl():
+    return EmulationController(CFG, compiled=False)
+
+
+def _random_q(rng, ctl, spread=1.0):
+    """Joint angles over (spread x) the joint range, limits included."""
+    lo, hi = ctl.kin.q_min, ctl.kin.q_max
+    return np.clip(rng.uniform(lo * spread, hi * spread), lo, hi)
+
+
+def _payload(rng):
+    return PayloadModel(rng.uniform(0.5, 20.0), rng.normal(0, 0.1, 3), rng.normal(0, 5.0, 6))
+
+
+@SETTINGS
+@given(seed=seeds)
+def test_front_end_matches_fk_mount_wrench_and_jacobian(ctl, seed):
+    """Stage 1 compiled: the chain's frames, the mount's poses, the compensated wrench at B
+    and B's Jacobian equal the reference's to 1e-12 on random joint angles and payloads."""
+    rng = np.random.default_rng(seed)
+    q, raw, payload = _random_q(rng, ctl), rng.normal(0, 50.0, 6), _payload(rng)
+    stages = CompiledStages(ctl.kin, ctl.mount, ctl.tracker)
+    got = stages.front(q, raw, payload)
+    frames = ctl.kin.chain(q)
+    poses = ctl.mount.poses(frames.T_W_F)
+    _close(got.frames.matrices, frames.matrices)
+    _close(got.frames.joint_axes_W, frames.joint_axes_W)
+    _close(got.frames.joint_origins_W, frames.joint_origins_W)
+    for name in ("T_W_F", "T_W_S", "T_W_B"):
+        _close(getattr(got.poses, name).R, getattr(poses, name).R)
+        _close(getattr(got.poses, name).p, getattr(poses, name).p)
+    _close(got.wrench_B_W, contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, payload))
+    J = ctl.kin.jacobian_from_chain(frames, poses.T_W_B.p)
+    _close(got.block[-42:].reshape(6, 7), J)
+
+
+def test_front_end_keeps_nan():
+    """A NaN in the raw wrench stays NaN through the compiled compensation."""
+    c = EmulationController(CFG)
+    raw = np.array([np.nan, 0, 0, 0, 0, 0])
+    got = c._stages.front(np.deg2rad(CFG.arm.home_deg), raw, c.payload)
+    assert np.isnan(got.wrench_B_W).any()
+
+
+params_st = st.tuples(
+    st.lists(st.floats(0.5, 50.0), min_size=6, max_size=6),
+    st.lists(st.sampled_from([0.0, 1.0, 30.0, 400.0]), min_size=6, max_size=6),
+    st.lists(st.sampled_from([0.0, 0.5, 5.0, 40.0]), min_size=6, max_size=6),
+)
+
+
+@SETTINGS
+@given(seed=seeds, mkc=params_st, rotation=st.booleans(), exact=st.booleans())
+def test_admittance_step_matches_reference(seed, mkc, rotation, exact):
+    """Eq. (1)'s compiled step follows the reference step for step: pose, twist, dx and
+    energy to 1e-12 over 20 steps from a random state, any m, K, C, with or without
+    rotation, for both discretizations where stable."""
+    m, K, C = (np.array(v) for v in mkc)
+    disc = "exact" if exact else "explicit"
+    if not exact:
+        C = np.maximum(C, 0.5)
+    params = AdmittanceParams(m=m, K=K, C=C)
+    rng = np.random.default_rng(seed)
+    p0, quat0, twist0 = (
+        rng.normal(0, 1, 3),
+        quat_normalize(rng.normal(0, 1, 4)),
+        rng.normal(0, 1, 6),
+    )
+    try:
+        ref = AdmittanceController(params, 1e-3, disc, rotation)
+    except Exception:  # an explicit step refused as unstable: nothing to compare
+        return
+    fast = AdmittanceController(params, 1e-3, disc, rotation, compiled=True)
+    for a in (ref, fast):
+        a.reset(p0, quat0, twist0)
+    states = []
+    for _ in range(20):
+        q = rng.normal(0, 20.0, 6)
+        states.append((ref.step(q), fast.step(q)))
+        assert fast.energy() == pytest.approx(ref.energy(), rel=1e-12, abs=1e-12)
+    for r, f in states:  # earlier states are snapshots: later steps did not change them
+        for name in ("p_W", "quat_W", "v_W", "dx"):
+            _close(getattr(f, name), getattr(r, name))
+        assert f.t_steps == r.t_steps
+
+
+def _virtual(rng, T_W_B):
+    """A virtual body near the measured pose of B (as tracking sees it)."""
+    quat = quat_normalize(T_W_B.quat() + rng.normal(0, 0.05, 4))
+    return VirtualStep(
+        T_W_B.p + rng.normal(0, 0.02, 3), quat, rng.normal(0, 0.3, 6), rng.normal(0, 2.0, 6),
+        np.zeros(6), None,
+    )  # fmt: skip
+
+
+_SIGMA = re.compile(r"sigma_min=[-+0-9.e]+")
+
+
+def _same_ik(got: IKResult, ref: IKResult):
+    """Equal to 1e-12. sigma_min is compared as sigma_min^2, the eigenvalue both compute:
+    at a singular pose (joints removed at their limits) it is rounding noise, ~1e-19, and
+    its square root differs (3e-10 against 0) though the solutions agree; for the same
+    reason the reasons' printout of it is compared only where sigma_min^2 > 1e-12."""
+    _close(got.qd, ref.qd)
+    assert got.scale == pytest.approx(ref.scale, rel=1e-12, abs=1e-12)
+    assert got.sigma_min**2 == pytest.approx(ref.sigma_min**2, rel=1e-12, abs=1e-12)
+    assert (got.limited, got.in_workspace) == (ref.limited, ref.in_workspace)
+    if ref.sigma_min**2 > 1e-12:
+        assert got.reason == ref.reason
+    else:
+        assert _SIGMA.sub("", got.reason) == _SIGMA.sub("", ref.reason)
+
+
+@SETTINGS
+@given(seed=seeds, spread=st.sampled_from([0.3, 1.0, 1.2]), fast=st.booleans())
+def test_tracking_and_ik_match_reference(ctl, seed, spread, fast):
+    """Stage 3 compiled: the tracking twist and the IK solution (joint velocities, scale,
+    sigma_min, the reasons: limit margins, singularity, velocity and position limits)
+    equal the reference's to 1e-12, from the middle of the range to the limits."""
+    rng = np.random.default_rng(seed)
+    q = _random_q(rng, ctl, spread)
+    stages = CompiledStages(ctl.kin, ctl.mount, ctl.tracker)
+    front = stages.front(q, np.zeros(6), ctl.payload)
+    virtual = _virtual(rng, front.poses.T_W_B)
+    if fast:  # fast enough to hit the velocity limits
+        virtual = VirtualStep(virtual.p_W, virtual.quat_W, 50 * virtual.twist_W,
+                              virtual.dx, virtual.accel_W, None)  # fmt: skip
+    got = stages.track(q, front, virtual)
+    frames = ctl.kin.chain(q)
+    ref = ctl.tracker.track(q, frames, virtual, ctl.mount.poses(frames.T_W_F).T_W_B)
+    _close(got.twist_cmd_W, ref.twist_cmd_W)
+    _same_ik(got.ik, ref.ik)
+
+
+def test_ik_limit_reasons_are_exercised(ctl):
+    """The random states above do reach the limited branches (the comparison is not
+    only of the plain solution): a joint at its limit moving outward is removed."""
+    q = np.deg2rad(CFG.arm.home_deg).copy()
+    q[1] = ctl.kin.q_max[1] - 0.01
+    stages = CompiledStages(ctl.kin, ctl.mount, ctl.tracker)
+    front = stages.front(q, np.zeros(6), ctl.payload)
+    T = front.poses.T_W_B
+    for twist in np.eye(6):
+        virtual = VirtualStep(T.p.copy(), T.quat(), 0.5 * twist, np.zeros(6), np.zeros(6), None)
+        got = stages.track(q, front, virtual)
+        frames = ctl.kin.chain(q)
+        ref = ctl.tracker.track(q, frames, virtual, ctl.mount.poses(frames.T_W_F).T_W_B)
+        _same_ik(got.ik, ref.ik)
+    assert "held at limit margin" in got.ik.reason or any(
+        "held at limit margin" in stages.track(q, front, VirtualStep(
+            T.p.copy(), T.quat(), -0.5 * t, np.zeros(6), np.zeros(6), None)).ik.reason
+        for t in np.eye(6)
+    )  # fmt: skip
+
+
+def test_ik_non_finite_inputs_give_the_reference_reason(ctl):
+    """A NaN joint angle zeroes the command with the reference's reason."""
+    q = np.deg2rad(CFG.arm.home_deg).copy()
+    q[3] = math.nan
+    stages = CompiledStages(ctl.kin, ctl.mount, ctl.tracker)
+    front = stages.front(q, np.zeros(6), ctl.payload)
+    virtual = VirtualStep(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(6), np.zeros(6),
+                          np.zeros(6), None)  # fmt: skip
+    got = stages.track(q, front, virtual)
+    ref = ctl.ik.solve(q, got.twist_cmd_W, ctl.tracker.p_F_B, ctl.dt)
+    assert got.ik.reason == ref.reason and got.ik.reason.startswith("non-finite input: q")
+    assert not np.any(got.ik.qd)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, mode=st.sampled_from(["off", "passivity", "predictor"]))
+def test_whole_controller_matches_reference(seed, mode):
+    """EmulationController compiled and reference, fed the same 40 random cycles of
+    emulation (moving arm, contact wrench, any delay compensation), give the same
+    outputs to 1e-12: the two pipelines cannot drift apart."""
+    cfg = config.with_values(CFG, {"controller.delay_compensation.mode": mode})
+    pair = [EmulationController(cfg, compiled=c) for c in (True, False)]
+    rng = np.random.default_rng(seed)
+    q = np.deg2rad(cfg.arm.home_deg) + rng.normal(0, 0.1, 7)
+    for c in pair:
+        c.safety.arm(0.0)
+        c.safety.start(0.0)
+        c.hold(q)
+        c.prescribe(np.array([0.0, 0.0, -0.1, 0.0, 0.0, 0.0]))
+        c.emulate()
+    base = rng.normal(0, 5.0, 6)
+    for i in range(40):
+        q = q + rng.normal(0, 1e-3, 7)
+        arm = ArmState(i * 1e-3, q, rng.normal(0, 0.05, 7))
+        raw = base + rng.normal(0, 1.0, 6)
+        outs = [
+            c.update(arm, WrenchSample(i * 1e-3, raw, i), DriverHealth(), i * 1e-3) for c in pair
+        ]
+        a, b = outs
+        for name in ("qd_cmd_rad_s", "wrench_comp_B_W", "dx", "v_W", "twist_cmd_W"):
+            _close(getattr(a, name), getattr(b, name))
+        _close(a.T_W_B.R, b.T_W_B.R)
+        _close(a.T_W_B.p, b.T_W_B.p)
+        assert a.ok == b.ok
+        assert a.extra.keys() == b.extra.keys()
+        for k in a.extra:
+            assert a.extra[k] == pytest.approx(b.extra[k], rel=1e-10, abs=1e-12)

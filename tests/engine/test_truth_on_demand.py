@@ -1,0 +1,43 @@
+"""Ground truth costs a kinematics pass and the contact forces: the session reads it only
+when a recorder, the history or the caller uses it."""
+
+from app import config
+from app.engine.session import Session
+
+
+def _run_into_emulation(s: Session, after_s: float = 0.02) -> list:
+    s.start()
+    recs = []
+    while s.t_s < after_s:
+        recs.append(s.step())
+    return recs
+
+
+def test_no_truth_computed_when_nothing_uses_it():
+    """Without a recorder or history, a run through settling, launch and emulation never
+    asks the simulated rig for its ground truth, and the records carry none."""
+    cfg = config.load("astro_landing", ["experiment.reference=false"])
+    s = Session(cfg, keep_history=False)
+    recs = _run_into_emulation(s)
+    assert s.controller.mode == "emulate"
+    assert s.rig.truth_reads == 0  # type: ignore[attr-defined]
+    assert all(r.truth is None and r.q_arm_true_rad is None for r in recs)
+
+
+def test_reference_world_reads_truth_once_at_its_launch():
+    """The reference world starts from the testbed's true state: one read, at launch."""
+    cfg = config.load("astro_landing")
+    s = Session(cfg, keep_history=False)
+    recs = _run_into_emulation(s)
+    assert s.rig.truth_reads == 1  # type: ignore[attr-defined]
+    assert recs[-1].reference is not None and recs[-1].truth is None
+
+
+def test_history_gets_truth_every_cycle():
+    """A headless run keeps its history for the summary: truth in every record."""
+    cfg = config.load("astro_landing", ["experiment.reference=false"])
+    s = Session(cfg)
+    recs = _run_into_emulation(s)
+    assert s.rig.truth_reads == len(recs)  # type: ignore[attr-defined]
+    assert all(r.truth is not None for r in recs)
+    assert len(s.history.truth) == sum(r.t_s >= 0.0 for r in recs)
