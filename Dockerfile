@@ -10,6 +10,8 @@ COPY pyproject.toml README.md ./
 COPY app ./app
 COPY assets ./assets
 RUN pip install --no-cache-dir .
+# Compile the control cycle's numba kernels into their on-disk cache now, not at first start.
+RUN python -c "from app.control import kernels; kernels.load(); from app.sim import sensor_model; sensor_model.load_kernel()"
 EXPOSE 8080
 # The console binds every interface, so it needs an operator token of 16+ characters
 # from the environment; without one the container stops at once and says how to pass it.

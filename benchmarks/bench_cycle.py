@@ -80,8 +80,9 @@ def _cpu_s() -> float:
 
 
 def landing_records(cfg: config.Config, n: int) -> list[CycleRecord]:
-    """n consecutive cycle records of a landing (free flight, contact, rebound)."""
-    s = Session(cfg, keep_history=False)
+    """n consecutive cycle records of a landing (free flight, contact, rebound), with the
+    ground truth a logged session records."""
+    s = Session(cfg, keep_history=False, truth_every_cycle=True)
     s.start()
     while s.t_s < 0.5:  # into the approach: the touch-down follows within n cycles
         s.step()
@@ -188,7 +189,24 @@ def main() -> None:
     parts["  of which IK solve"] = per_call_us(
         lambda: ctl.ik.solve(q, twist, ctl.mount.T_F_B.p, ctl.dt, frames), n
     )
+    from app.control.emulation import EmulationController
     from app.control.safety import SafetyInputs
+    from app.types.rig import WrenchSample
+
+    def update_us(compiled: bool) -> float:
+        """One controller update (emulating, fresh samples) [µs]."""
+        c = EmulationController(cfg, compiled=compiled)
+        c.safety.arm(0.0)
+        c.safety.start(0.0)
+        c.hold(q)
+        c.prescribe(twist)
+        c.emulate()
+        seq = iter(range(10**9))
+        health = rig.health()
+        return per_call_us(lambda: c.update(arm, WrenchSample(0.0, raw, next(seq)), health, 0.0), n)
+
+    parts["controller update, compiled"] = update_us(True)
+    parts["controller update, Python reference"] = update_us(False)
 
     inputs = SafetyInputs(raw, 0, 0.0, 0, 0, q, poses.T_W_F.p, 0.13, np.zeros(7), True)
     parts["safety check + gate"] = per_call_us(

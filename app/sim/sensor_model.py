@@ -56,7 +56,7 @@ class SensorModel:
         self._slot = -1
         """-1 before the first sample."""
         self._no_noise = np.zeros(6)
-        _load()
+        load_kernel()
 
     def _noise(self) -> np.ndarray:
         """Next (6,) noise sample; drawn in blocks of NOISE_BLOCK for speed."""
@@ -85,7 +85,7 @@ class SensorModel:
 _loaded = False
 
 
-def _load() -> None:
+def load_kernel() -> None:
     """Load (or compile) the kernel once per process, before any cycle needs it."""
     global _loaded
     if not _loaded:

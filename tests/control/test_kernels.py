@@ -165,24 +165,23 @@ def test_tracking_and_ik_match_reference(ctl, seed, spread, fast):
 
 
 def test_ik_limit_reasons_are_exercised(ctl):
-    """The random states above do reach the limited branches (the comparison is not
-    only of the plain solution): a joint at its limit moving outward is removed."""
+    """The limited branches are compared too, not only the plain solution: with joint 2
+    next to its limit, twists along every axis both ways give the reference's results,
+    and some of them remove that joint."""
     q = np.deg2rad(CFG.arm.home_deg).copy()
     q[1] = ctl.kin.q_max[1] - 0.01
     stages = CompiledStages(ctl.kin, ctl.mount, ctl.tracker)
     front = stages.front(q, np.zeros(6), ctl.payload)
     T = front.poses.T_W_B
-    for twist in np.eye(6):
+    frames = ctl.kin.chain(q)
+    T_ref = ctl.mount.poses(frames.T_W_F).T_W_B
+    reasons = []
+    for twist in np.vstack([np.eye(6), -np.eye(6)]):
         virtual = VirtualStep(T.p.copy(), T.quat(), 0.5 * twist, np.zeros(6), np.zeros(6), None)
         got = stages.track(q, front, virtual)
-        frames = ctl.kin.chain(q)
-        ref = ctl.tracker.track(q, frames, virtual, ctl.mount.poses(frames.T_W_F).T_W_B)
-        _same_ik(got.ik, ref.ik)
-    assert "held at limit margin" in got.ik.reason or any(
-        "held at limit margin" in stages.track(q, front, VirtualStep(
-            T.p.copy(), T.quat(), -0.5 * t, np.zeros(6), np.zeros(6), None)).ik.reason
-        for t in np.eye(6)
-    )  # fmt: skip
+        _same_ik(got.ik, ctl.tracker.track(q, frames, virtual, T_ref).ik)
+        reasons.append(got.ik.reason)
+    assert any("joints 2 held at limit margin" in r for r in reasons)
 
 
 def test_ik_non_finite_inputs_give_the_reference_reason(ctl):
