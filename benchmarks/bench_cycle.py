@@ -171,22 +171,24 @@ def main() -> None:
         lambda: rig.advance(cfg.loop.dt), n
     )
     parts["plant: ground truth for the log"] = per_call_us(rig.truth, n)
-    parts["forward kinematics (chain + mount poses)"] = per_call_us(
+    parts["ref. maths: forward kinematics + mount poses"] = per_call_us(
         lambda: ctl.mount.poses(ctl.kin.chain(q).T_W_F), n
     )
-    parts["stage 1: input wrench (compensation)"] = per_call_us(
+    parts["ref. maths: stage 1, input wrench"] = per_call_us(
         lambda: contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, ctl.payload), n
     )
     wrench = np.zeros(6)
-    parts["stage 2: admittance input (eq. 1's q)"] = per_call_us(
+    parts["stage 2, admittance input (Python in both)"] = per_call_us(
         lambda: ctl.virtual.inputs.wrench(wrench, virtual, ctl.admittance.energy(), measured),
         n,
     )
-    parts["stage 2: admittance step"] = per_call_us(lambda: ctl.admittance.step(wrench), n)
-    parts["stage 3: tracking twist + IK solve"] = per_call_us(
+    parts["stage 2, admittance step (compiled)"] = per_call_us(
+        lambda: ctl.admittance.step(wrench), n
+    )
+    parts["ref. maths: stage 3, tracking + IK"] = per_call_us(
         lambda: ctl.tracker.track(q, frames, virtual, poses.T_W_B), n
     )
-    parts["  of which IK solve"] = per_call_us(
+    parts["ref. maths:   of which IK solve"] = per_call_us(
         lambda: ctl.ik.solve(q, twist, ctl.mount.T_F_B.p, ctl.dt, frames), n
     )
     from app.control.emulation import EmulationController
