@@ -80,8 +80,9 @@ def _cpu_s() -> float:
 
 
 def landing_records(cfg: config.Config, n: int) -> list[CycleRecord]:
-    """n consecutive cycle records of a landing (free flight, contact, rebound)."""
-    s = Session(cfg, keep_history=False)
+    """n consecutive cycle records of a landing (free flight, contact, rebound), with the
+    ground truth a logged session records."""
+    s = Session(cfg, keep_history=False, truth_every_cycle=True)
     s.start()
     while s.t_s < 0.5:  # into the approach: the touch-down follows within n cycles
         s.step()
@@ -170,25 +171,44 @@ def main() -> None:
         lambda: rig.advance(cfg.loop.dt), n
     )
     parts["plant: ground truth for the log"] = per_call_us(rig.truth, n)
-    parts["forward kinematics (chain + mount poses)"] = per_call_us(
+    parts["ref. maths: forward kinematics + mount poses"] = per_call_us(
         lambda: ctl.mount.poses(ctl.kin.chain(q).T_W_F), n
     )
-    parts["stage 1: input wrench (compensation)"] = per_call_us(
+    parts["ref. maths: stage 1, input wrench"] = per_call_us(
         lambda: contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, ctl.payload), n
     )
     wrench = np.zeros(6)
-    parts["stage 2: admittance input (eq. 1's q)"] = per_call_us(
+    parts["stage 2, admittance input (Python in both)"] = per_call_us(
         lambda: ctl.virtual.inputs.wrench(wrench, virtual, ctl.admittance.energy(), measured),
         n,
     )
-    parts["stage 2: admittance step"] = per_call_us(lambda: ctl.admittance.step(wrench), n)
-    parts["stage 3: tracking twist + IK solve"] = per_call_us(
+    parts["stage 2, admittance step (compiled)"] = per_call_us(
+        lambda: ctl.admittance.step(wrench), n
+    )
+    parts["ref. maths: stage 3, tracking + IK"] = per_call_us(
         lambda: ctl.tracker.track(q, frames, virtual, poses.T_W_B), n
     )
-    parts["  of which IK solve"] = per_call_us(
+    parts["ref. maths:   of which IK solve"] = per_call_us(
         lambda: ctl.ik.solve(q, twist, ctl.mount.T_F_B.p, ctl.dt, frames), n
     )
+    from app.control.emulation import EmulationController
     from app.control.safety import SafetyInputs
+    from app.types.rig import WrenchSample
+
+    def update_us(compiled: bool) -> float:
+        """One controller update (emulating, fresh samples) [µs]."""
+        c = EmulationController(cfg, compiled=compiled)
+        c.safety.arm(0.0)
+        c.safety.start(0.0)
+        c.hold(q)
+        c.prescribe(twist)
+        c.emulate()
+        seq = iter(range(10**9))
+        health = rig.health()
+        return per_call_us(lambda: c.update(arm, WrenchSample(0.0, raw, next(seq)), health, 0.0), n)
+
+    parts["controller update, compiled"] = update_us(True)
+    parts["controller update, Python reference"] = update_us(False)
 
     inputs = SafetyInputs(raw, 0, 0.0, 0, 0, q, poses.T_W_F.p, 0.13, np.zeros(7), True)
     parts["safety check + gate"] = per_call_us(
