@@ -19,17 +19,27 @@ from app.config import Config, to_yaml
 from app.errors import RecordingError
 from app.recording import ProcessRecorder
 from app.recording.live import LiveSpec
+from tests._wait import BOUND_S, wait_until
 from tests.recording import synth
 
-WAIT_S = 60.0
+pytestmark = pytest.mark.realtime
+
+WAIT_S = BOUND_S
 """Bounded wait for conditions (the recorder process imports foxglove-sdk first)."""
 
 
-def _wait(cond: Any, what: str) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not cond():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.02)
+def _message(ws: Any, cls: Any, timeout_s: float) -> tuple[Any, int] | None:
+    """The next /controller/state message of subscription 7 (decoded, log time [ns]) that
+    arrives within timeout_s [s] of the last frame, else None."""
+    while True:
+        try:
+            frame = ws.recv(timeout=timeout_s)
+        except TimeoutError:
+            return None
+        if isinstance(frame, bytes) and frame[0] == 1:
+            sub_id, log_ns = struct.unpack_from("<IQ", frame, 1)
+            assert sub_id == 7
+            return cls.FromString(frame[13:]), log_ns
 
 
 def _schema_class(name: str, data: bytes) -> Any:
@@ -47,7 +57,7 @@ def test_live_stream_advertises_channels_and_sends_decodable_messages(tmp_path: 
     written: set[float] = set()
     spec = LiveSpec("127.0.0.1", 0)
     with ProcessRecorder(tmp_path / "l.mcap", to_yaml(Config()), live=spec) as rec:
-        _wait(lambda: rec.live_port is not None, "the server")
+        wait_until(lambda: rec.live_port is not None, what="the live server's port")
         for r in recs[:3]:
             rec.write_cycle(r)
             written.add(r.t_s)
@@ -75,16 +85,13 @@ def test_live_stream_advertises_channels_and_sends_decodable_messages(tmp_path: 
             for r in recs[3:]:
                 rec.write_cycle(r)
                 written.add(r.t_s)
-                try:
-                    frame = ws.recv(timeout=0.001)
-                except TimeoutError:
-                    continue
-                if isinstance(frame, bytes) and frame[0] == 1:
-                    sub_id, log_ns = struct.unpack_from("<IQ", frame, 1)
-                    assert sub_id == 7
-                    got = cls.FromString(frame[13:])
+                got = _message(ws, cls, timeout_s=0.001)
+                if got is not None:
                     break
-            assert got is not None, "no message arrived"
+            if got is None:  # a loaded machine: the child may still be publishing its backlog
+                got = _message(ws, cls, timeout_s=WAIT_S)
+            assert got is not None, f"no message arrived within {WAIT_S:g} s"
+            got, log_ns = got
             assert got.t_s in written
             assert got.timestamp.seconds * 10**9 + got.timestamp.nanos == log_ns
 
