@@ -26,6 +26,7 @@ from app.hardware.arm_bridge import (
     parse_state,
 )
 from app.hardware.fake_arm import FakeArm
+from tests._wait import BOUND_S
 
 pytestmark = pytest.mark.realtime
 
@@ -90,7 +91,7 @@ def test_the_doc_session_drives_the_fake_arm() -> None:
     arm = FakeArm(Z7, missed_cycles_to_brake=1000).start()  # no watchdog: a loaded host
     ex = doc_examples()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.settimeout(1.0)
+    sock.settimeout(BOUND_S)  # a bound on the next state, not a timing check
     addr = (arm.host, arm.command_port)
 
     def until_ack(seq: int) -> ArmStatePacket:
