@@ -8,9 +8,9 @@ chunks until it has left the surface, come to rest, or run out of time.
 
 Cost: the physics is ~95 % of it (``benchmarks/bench_landing_rollout.py`` prints the
 ratio to a bare ``mujoco.rollout`` of the same steps). It runs at the model's own time
-step: twice that step changed 5 of the 512 verdicts of ``mgemu find-landing astro_landing
---vary approach_velocity=0.02:0.3 --vary pitch_deg=-20:20`` (F/T range twice, all feet
-once; escape margins moved by up to 0.056), so the coarse stage keeps it.
+step: twice that step changed 9 verdicts (F/T range, all feet, safe) among the 512
+candidates of ``mgemu find-landing astro_landing --vary approach_velocity=0.02:0.3
+--vary pitch_deg=-20:20``, so the coarse stage keeps it.
 """
 
 from __future__ import annotations
