@@ -108,7 +108,7 @@ def execute_plan(
         raise NoGo(preview)
     cfg_x = execution_config(plan, cfg)
     recorder = None if out is None else _open_log(cfg_x, out)
-    session = Session(cfg_x, recorder=recorder)
+    session = Session(cfg_x, recorder=recorder, truth_every_cycle=True)  # the comparison reads it
     log_state = None
     try:
         session.build()
