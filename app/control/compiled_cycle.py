@@ -83,6 +83,9 @@ class CompiledStages:
         v[3:7] = virtual.quat_W
         v[7:13] = virtual.twist_W
         v[13:19] = virtual.accel_W
+        inverse = self._tracker.servo_inverse
+        if inverse is not None:  # the tracking twist is linear in the virtual twist
+            v[7:13] += inverse.step(virtual.accel_W)
         out = np.empty(k.TRACK_SIZE)
         k.track_ik(q, front.block, v, self._ik_params, out)
         twist = out[k.TRACK_TWIST : k.TRACK_QD]
