@@ -15,6 +15,7 @@ from app.experiments.execute import PLAN_SUPPORT
 from app.ui.console import ConsoleServer, run_console
 from tests._wait import wait_until
 from tests.ui.browser import ARGS, CHROMIUM
+from tests.ui.raw_client import RawClient
 from tests.ui.test_browser_e2e import TOKEN, by_label, snap_of
 
 pytestmark = pytest.mark.browser
@@ -88,9 +89,20 @@ def test_preview_verdict_execute_and_plots(plan_console: ConsoleServer) -> None:
         viewer.goto(con.url)
         viewer.get_by_text("You are a viewer").wait_for()
         viewer.get_by_text("Verdict: GO").wait_for()  # viewers see the verdict
-        viewer.get_by_role("button", name="Execute plan").click(force=True)
-        viewer.get_by_text("Viewers cannot execute plans", exact=False).wait_for()  # refused
+        assert viewer.get_by_role("button", name="Execute plan").is_disabled()
+        # The server refuses a viewer's Execute even when crafted by hand (a disabled
+        # button's callback still fires for a message sent on the wire).
+        before = set(con.plan_panels)
+        raw = RawClient(con.port)
+        wait_until(lambda: set(con.plan_panels) - before, what="the raw client's panel")
+        raw_panel = con.plan_panels[(set(con.plan_panels) - before).pop()]
+        raw.set_value(raw_panel.execute_btn._impl.uuid, True)
+        wait_until(
+            lambda: "Viewers cannot execute plans" in raw_panel.message.content,
+            what="the refusal of a viewer's Execute",
+        )
         assert snap_of(con).plan is None, "a viewer executed"
+        raw.close()
 
         panel = next(iter(p for c, p in con.plan_panels.items() if con.roles.is_operator(c)))
         pred = chart_data(op, panel.charts["predicted"]._impl.uuid)
