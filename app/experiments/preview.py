@@ -144,7 +144,7 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
     """The plan on a fresh simulated testbed with the emulation controller, free-running."""
     cfg = emulation_config(plan, cfg)
     rig = SimRig(cfg)
-    session = Session(cfg, rig=rig, keep_history=False)
+    session = Session(cfg, rig=rig, keep_history=False, truth_every_cycle=True)
     rest = rest_targets_rad(cfg)
     rows: list[tuple] = []
     try:

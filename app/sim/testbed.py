@@ -8,8 +8,16 @@ and :class:`SimSensor` (the ATI-convention wrench through
 
 Timing: ``advance`` runs ``physics_substeps`` ``mj_step`` calls per control cycle, then
 samples the sensor. MuJoCo's force/torque sensors (and contact forces) are evaluated in the
-forward pass of the last step, i.e. one physics step (``1/(rate*substeps)`` s) before the
-returned time; this adds to ``sensor.delay_s``.
+forward pass of each step, at its start; the sensor reads their mean over the cycle's steps
+(as a real sensor's anti-aliasing filter averages what happens between two samples),
+centred :math:`(n_{sub} + 1)/2` physics steps before the returned time; this adds to
+``sensor.delay_s``. The mean matters: the limb servos' targets change once per control
+cycle, so their torques (and the limbs' reaction on the sensor) step every cycle and relax
+within it. One step's reading alone sees them at one phase, a bias proportional to the limbs'
+speed: during a 0.4 s crouch it was a 0.05 N s impulse no momentum change accounts for, and
+the emulated base left the crouch 3 mm/s off the free-floating base. The mean times the
+cycle is the impulse the physics steps delivered, so eq. (1) integrates the momentum the
+limbs really exchanged with the base (tests/experiments/test_limb_momentum.py).
 """
 
 from __future__ import annotations
@@ -161,6 +169,9 @@ class SimRig:
         self._ik = DifferentialIK.from_config(cfg.arm)
         self._T_F_base = self._flange_to_base()
         self._wrench_ext_W = np.zeros(6)
+        self._wrench_S = np.zeros(6)
+        """The sensor's true wrench: its mean over the last control cycle (ATI, in S)."""
+        self._wrench_sum = np.zeros(6)
         self.cycle = 0
         self.arm = SimArm(self)
         self.sensor = SimSensor(self)
@@ -184,12 +195,16 @@ class SimRig:
             )
         m, d = self.model, self.data
         push = bool(self._wrench_ext_W.any())
+        sens, idx, total = self._sensordata, self._sens_idx, self._wrench_sum
         for _ in range(n):
             self.set_servo(self.arm.next_applied())
+            total[:] = 0.0
             for _ in range(self.substeps):
                 if push:
                     self._apply_external()
                 mujoco.mj_step(m, d)
+                total += sens[idx]
+            np.multiply(total, -1.0 / self.substeps, out=self._wrench_S)
             self.cycle += 1
             self.arm.sample()
             self.sensor.acquire()
@@ -229,12 +244,13 @@ class SimRig:
         self._ctrl[self._ctrl_p] = qd_rad_s
 
     def true_wrench_S(self) -> np.ndarray:
-        """Wrench the payload applies to the sensor, about ft_site, in S (ATI) [N, N m].
+        """Wrench the payload applies to the sensor, about ft_site, in S (ATI) [N, N m]:
+        its mean over the physics steps of the last control cycle (module docstring).
 
         MuJoCo's force/torque sensors give the parent's action on the child (the sensor on
         the payload), so the sign is flipped (pinned by tests/sim/test_testbed.py).
         """
-        return -self._sensordata[self._sens_idx]
+        return self._wrench_S.copy()
 
     def apply_external_wrench_W(self, wrench_W: np.ndarray) -> bool:
         """External push (force [N], torque [N m]) at B's origin, in W, until changed."""
@@ -261,6 +277,7 @@ class SimRig:
         d.qpos[self.arm_qpos] = self._start_angles(SE3.from_quat(quat_W_B, p_B_W_start))
         self._settle_limbs()
         self._preload_servo()
+        self._wrench_S = -self._sensordata[self._sens_idx]  # still: every step reads this
         self._wrench_ext_W = np.zeros(6)
         self.arm.clear()
         self.set_servo(np.zeros(7))
