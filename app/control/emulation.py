@@ -38,8 +38,9 @@ from app.control.virtual_body import (
     checked_mass_bound,
 )
 from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
+from app.maths.rotations import quat_to_matrix
 from app.maths.se3 import SE3
-from app.model.astro import posture_com_shift_B
+from app.model.astro import posture_com_shift_B, sagged_posture_rad
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
 from app.model.pa10 import PA10Kinematics
 from app.types.rig import ArmState, DriverHealth, WrenchSample
@@ -149,18 +150,29 @@ class EmulationController:
         self.payload = PayloadModel(p.mass_kg, p.com_S, np.asarray(bias_S, float))
 
     def set_limb_posture(self, q_limbs_rad: np.ndarray) -> None:
-        """Move the compensated payload's centre of mass with ASTRO's limbs, at joint angles
-        q_limbs_rad (3 n_limbs,) [rad] (what the robot reports or is commanded): the rest
-        value (model or calibrated) plus the model's shift from the rest posture. Without
-        it a moved limb leaves a weight torque in the wrench that tilts the emulated body.
+        r"""Move the compensated payload's centre of mass with ASTRO's limbs, commanded to
+        joint targets q_limbs_rad (3 n_limbs,) [rad]: the rest value (model or calibrated)
+        plus the model's shift from the rest posture. Without it a moved limb leaves a
+        weight torque in the wrench that tilts the emulated body.
+
+        The limbs do not reach their targets on the testbed: their servos sag under its
+        1 g, by a posture-dependent amount (:func:`~app.model.astro.sagged_posture_rad`, in
+        the gravity direction of the pose the arm holds). The CoM is taken at the sagged
+        posture; a CoM off vertically by delta leaves :math:`m_p g \delta \sin\theta` of
+        torque at tilt theta, a spring or an anti-spring on the emulated body's attitude.
+        A calibrated CoM already holds the sag at rest: only its change is added then.
         """
         q = np.asarray(q_limbs_rad, dtype=float)
         if self._posture is not None and np.array_equal(q, self._posture):
             return
         self._posture = q.copy()
-        shift_S = self.mount.T_F_S.R.T @ (
-            self.mount.T_F_B.R @ posture_com_shift_B(self.cfg.robot, q)
-        )
+        robot = self.cfg.robot
+        g_B = quat_to_matrix(self.virtual.state.quat_W).T @ G_W
+        shift_B = posture_com_shift_B(robot, sagged_posture_rad(robot, q, g_B))
+        if self.cfg.controller.compensation.payload_com_S_m is not None:
+            rest = np.tile(np.radians(robot.limbs.posture_deg), robot.limbs.count)
+            shift_B = shift_B - posture_com_shift_B(robot, sagged_posture_rad(robot, rest, g_B))
+        shift_S = self.mount.T_F_S.R.T @ (self.mount.T_F_B.R @ shift_B)
         p = self.payload
         self.payload = PayloadModel(p.mass_kg, self._com_rest_S + shift_S, p.bias_S)
 

@@ -16,6 +16,34 @@ Each cycle :class:`VirtualBody` moves by one step in one of three modes:
 force pulses, the payload's inertial force when enabled, the emulated weight). The
 inertial force is the payload's at the instant of the wrench it is added to, from the
 arm's measured motion (:mod:`app.control.inertial`).
+
+**Moving limbs: eq. (1) integrates B's motion, and that is exact (translation).** Let the
+payload (mass :math:`m_p`: base and limbs) hang on the sensor at B, its CoM at
+:math:`p_B + c` (:math:`c` moves only with the limbs, B not rotating), the table push
+:math:`F_c`. The compensated sensor force (weight removed, no inertial term) is what
+acts on the payload besides its weight, minus its inertial force:
+
+.. math:: w = F_c - m_p (\ddot p_B + \ddot c).
+
+The free body the emulation stands for has mass :math:`M` (``emulated_body``: the
+payload plus the virtual mass at B, :math:`M = m + m_p`) in gravity :math:`g_e`; its CoM
+:math:`p_B + (m_p/M) c` obeys :math:`M \ddot p_{CoM} = F_c + M g_e`, so its base moves by
+
+.. math:: M \ddot p_B = F_c + M g_e - m_p \ddot c
+
+(the limbs' reaction). Eq. (1) with :math:`q = w + M g_e` (the emulated weight) and the
+arm tracking B, :math:`m \ddot p_B = F_c - m_p \ddot p_B - m_p \ddot c + M g_e`, is the
+same equation: the admittance state is B, not the CoM, and the limbs' reaction needs no
+term of its own; it reaches eq. (1) through the sensor. With inertial compensation
+(:math:`+ m_p \ddot p_B`, :math:`M = m`) likewise. Over a limb motion from rest to rest
+in free flight, :math:`\Delta p_B = -(m_p/M) \Delta c` (momentum conservation). What this
+needs of the plant is a sensor whose samples carry the impulse the limbs really exchanged:
+the simulated testbed reports each cycle's mean (:mod:`app.sim.testbed`), and a real
+sensor's anti-aliasing filter does the same. What it does not give: the testbed's limbs
+sag under 1 g by a posture-dependent amount (:func:`app.model.astro.sagged_posture_rad`),
+which moves the feet relative to B (a geometric offset, not a momentum error) and the
+CoM the weight compensation must use
+(:meth:`app.control.emulation.EmulationController.set_limb_posture`).
 """
 
 from __future__ import annotations

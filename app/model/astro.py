@@ -221,3 +221,56 @@ def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.n
     rest = np.tile(np.radians(limbs.posture_deg), limbs.count)
     moved = limb_links_moment_B(robot_cfg, q_limbs_rad) - limb_links_moment_B(robot_cfg, rest)
     return moved / mass
+
+
+def limb_gravity_torques(
+    robot_cfg: RobotConfig, q_limbs_rad: np.ndarray, g_B: np.ndarray
+) -> np.ndarray:
+    r"""Generalized gravity force on every limb joint at q_limbs_rad (3 n,) [rad], gravity
+    g_B (3,) [m/s^2] in B -> (3 n,) [N m] (positive: it turns the joint positive).
+
+    :math:`Q_j = a_j \cdot \sum_{k \ge j} (c_k - p_j) \times m_k g` over the links k the
+    joint carries (axis :math:`a_j` through :math:`p_j`: yaw about z_B at the hip, pitch and
+    knee about :math:`w = R_z(a) e_y`; link coms as in :func:`limb_links_moment_B`)."""
+    limbs = robot_cfg.limbs
+    n = limbs.count
+    q = np.asarray(q_limbs_rad, dtype=float).reshape(n, 3)
+    phi = 2.0 * np.pi * np.arange(n) / n
+    a = phi + q[:, 0]
+    u = np.column_stack([np.cos(a), np.sin(a), np.zeros(n)])
+    w = np.column_stack([-np.sin(a), np.cos(a), np.zeros(n)])
+
+    def e(theta: np.ndarray) -> np.ndarray:
+        return np.column_stack([u[:, :2] * np.cos(theta)[:, None], -np.sin(theta)])
+
+    l0, l1, l2 = limbs.link_lengths_m
+    m0, m1, m2 = limbs.link_masses_kg
+    g = np.asarray(g_B, dtype=float).reshape(3)
+    e1, e2 = e(q[:, 1]), e(q[:, 1] + q[:, 2])
+    # link coms relative to the hip, the pitch joint and the knee
+    c0_hip = u * (l0 / 2)
+    c1_p, c2_p = e1 * (l1 / 2), e1 * l1 + e2 * (l2 / 2)
+    c2_k = e2 * (l2 / 2)
+    yaw = np.cross(m0 * c0_hip + m1 * (u * l0 + c1_p) + m2 * (u * l0 + c2_p), g)[:, 2]
+    pitch = np.einsum("ij,ij->i", w, np.cross(m1 * c1_p + m2 * c2_p, g))
+    knee = np.einsum("ij,ij->i", w, np.cross(m2 * c2_k, g))
+    return np.column_stack([yaw, pitch, knee]).reshape(-1)
+
+
+def sagged_posture_rad(
+    robot_cfg: RobotConfig, q_targets_rad: np.ndarray, g_B: np.ndarray, iterations: int = 4
+) -> np.ndarray:
+    r"""Where the limb servos settle under gravity g_B (3,) [m/s^2] in B when commanded to
+    q_targets_rad (3 n,) [rad] -> (3 n,) [rad]: the static equilibrium
+    :math:`k (q_t - q) + Q(q) = 0` of servo stiffness k against
+    :func:`limb_gravity_torques`, by fixed-point steps :math:`q \leftarrow q_t + Q(q)/k`
+    (contracting: :math:`|\partial Q/\partial q| \ll k`; 4 steps leave ~1e-8 rad in 1 g).
+    Joint limits are not applied."""
+    qt = np.asarray(q_targets_rad, dtype=float).reshape(-1)
+    k = np.tile(
+        np.asarray(robot_cfg.limbs.joint_stiffness_Nm_rad, dtype=float), robot_cfg.limbs.count
+    )
+    q = qt.copy()
+    for _ in range(iterations):
+        q = qt + limb_gravity_torques(robot_cfg, q, g_B) / k
+    return q
