@@ -26,7 +26,7 @@ from app.config import Config
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.compiled_cycle import CompiledStages
 from app.control.ik import DifferentialIK
-from app.control.joint_estimator import MIN_HALF_WIDTH, JointAccelerationSmoother
+from app.control.joint_estimator import JointAccelerationSmoother, smoother_half_width
 from app.control.safety import SafetyInputs, SafetyLimits, SafetySupervisor
 from app.control.tracking import Tracker, Tracking
 from app.control.virtual_body import (
@@ -79,11 +79,12 @@ class ControllerOutput:
 
 def joint_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
     """The arm's joint accelerations at the F/T sample's age, for the force predictor
-    (None in other modes): a window of half-width max(sensor.delay_s / dt, MIN_HALF_WIDTH)."""
+    (None in other modes): a window of half-width
+    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay."""
     if cfg.controller.delay_compensation.mode != "predictor":
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
-    return JointAccelerationSmoother(cfg.loop.dt, max(delay_steps, MIN_HALF_WIDTH))
+    return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps))
 
 
 class EmulationController:

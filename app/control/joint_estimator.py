@@ -42,6 +42,13 @@ MIN_HALF_WIDTH = 5
 """Smallest half-width h of the window [cycles]: below it quantization noise dominates."""
 
 
+def smoother_half_width(sensor_delay_cycles: int) -> int:
+    """Half-width h [cycles] of the smoother for a wrench sample this many cycles old:
+    max(D, MIN_HALF_WIDTH) (the estimate is then h old; the one place that picks it, for
+    the controller and for the mass bound of :mod:`app.control.mass_stability`)."""
+    return max(int(sensor_delay_cycles), MIN_HALF_WIDTH)
+
+
 def quadratic_acceleration_weights(half_width: int, dt: float) -> np.ndarray:
     """(2h+1,) weights w_j, oldest first, giving the second derivative of the least-squares
     quadratic through 2h+1 equally spaced samples at the window's centre [1/s^2]."""

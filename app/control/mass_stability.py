@@ -15,17 +15,26 @@ circle, with the residual :math:`Q` of the compensation scheme:
 - ``measured`` (:mod:`app.control.inertial`): :math:`Q = P\,(z^{-D} - z^{-l} F_e S_w)`,
   the measured acceleration (moving difference over ``w`` cycles, :math:`S_w`, taken
   :math:`l = \max(D - \lfloor (w-1)/2 \rfloor, 0)` cycles back, behind a first-order
-  velocity-estimate lag :math:`F_e`) against the one the sensor saw.
+  velocity-estimate lag :math:`F_e`) against the one the sensor saw; with the encoders on
+  the measured velocity is the difference of angle samples, :math:`(z-1)/(z\,dt)\,x_{arm}`,
+  not the servo's instantaneous one;
+- ``smoothed`` (``compensation.inertial`` with the ``predictor``): the predictor pairs the
+  sample with the encoder smoother's acceleration of D cycles ago and the inertial term
+  cancels its put-back, so :math:`Q = z^{-D}\,(P - S\,P_x)`, with :math:`S` the smoother
+  (:func:`smoothed_response`, half-width :math:`h = \max(D, 5)`: it reads the acceleration
+  h cycles back, so the pairing is :math:`h` cycles late on the sample) and :math:`P_x`
+  the arm's sampled position per unit virtual acceleration.
 
 :math:`P` is the arm's tracking of the virtual body (:mod:`app.control.tracking`): the
 command :math:`u = v_v^+ + t_{lead} a_v (+ w) + k (x_v^+ - x_{arm})` (``w`` the optional
 servo inverse, :class:`app.control.tracking.ServoInverse`) goes out ``L`` cycles late
 (``controller.command_latency_s``) to the joint servo
 :math:`H(s) = (2\zeta\omega_n s + \omega_n^2)/(s^2 + 2\zeta\omega_n s + \omega_n^2)`
-(``arm.servo``, :func:`app.model.servo.servo_natural_frequency`) in series with an optional
-first-order velocity lag :math:`1/(\tau s + 1)` (``arm.servo.velocity_time_constant_s``
-where the config has it), held over each cycle (zero-order hold). The virtual body steps
-exactly (:math:`v^+ = v + a\,dt`, :math:`x^+ = x + (v + v^+)dt/2`).
+(``arm.servo``, :func:`app.model.servo.servo_natural_frequency`), held over each cycle
+(zero-order hold), behind the drive's first-order velocity lag as the command path applies
+it, :math:`y_k = y_{k-1} + g\,(u_{k-L} - y_{k-1})`, :math:`g = 1 - e^{-\Delta t/\tau}`
+(``arm.servo.velocity_time_constant_s``, :class:`app.sim.arm_interface.ServoCommandPath`).
+The virtual body steps exactly (:math:`v^+ = v + a\,dt`, :math:`x^+ = x + (v + v^+)dt/2`).
 
 The bound in the mass ratio :math:`r = m/m_p` is the largest r with a root on or outside
 the unit circle (root locus in r, found on a log grid and refined by bisection,
@@ -51,10 +60,15 @@ import numpy as np
 from scipy import signal
 
 from app.config import Config
+from app.control.joint_estimator import (
+    MIN_HALF_WIDTH,
+    quadratic_acceleration_weights,
+    smoother_half_width,
+)
 from app.errors import ConfigError, ControllerError
 from app.model.servo import servo_natural_frequency
 
-Scheme = Literal["none", "virtual", "measured"]
+Scheme = Literal["none", "virtual", "measured", "smoothed"]
 Poly = np.ndarray
 """Polynomial coefficients in z, highest power first."""
 RATIO_GRID = np.geomspace(1e-3, 1e2, 161)
@@ -90,6 +104,11 @@ class LoopModel:
     velocity_estimate_lag_s: float = 0.0
     """First-order lag of the measured joint velocity behind the true one [s] (0: exact,
     as the simulated arm reports it; an encoder interface's filter adds one)."""
+    velocity_from_angles: bool = False
+    """The measured joint velocity is the difference of consecutive angle samples (an
+    encoder interface, ``arm.encoders.enabled``), not the servo's instantaneous velocity."""
+    smoother_half_width: int = MIN_HALF_WIDTH
+    """h of the encoder smoother (scheme ``smoothed``) [cycles]."""
 
     @staticmethod
     def from_config(cfg: Config, velocity_estimate_lag_s: float | None = None) -> LoopModel:
@@ -106,9 +125,14 @@ class LoopModel:
                 1.0 / (2.0 * math.pi * enc.velocity_filter_hz) if enc.enabled else 0.0
             )
         comp = cfg.controller.compensation
+        D = int(round(cfg.sensor.delay_s / dt))
+        scheme: Scheme = "none"
+        if comp.inertial:  # with the predictor, its pairing acceleration is what cancels
+            predictor = cfg.controller.delay_compensation.mode == "predictor"
+            scheme = "smoothed" if predictor else "measured"
         return LoopModel(
             dt=dt,
-            sensor_delay_cycles=int(round(cfg.sensor.delay_s / dt)),
+            sensor_delay_cycles=D,
             command_latency_cycles=int(round(cfg.controller.command_latency_s / dt)),
             servo_omega_n_rad_s=servo_natural_frequency(cfg),
             servo_zeta=cfg.arm.servo.damping_ratio,
@@ -116,9 +140,11 @@ class LoopModel:
             lead_s=Tracker.lead_of(cfg),
             servo_lag_s=cfg.arm.servo.velocity_time_constant_s,
             servo_feedforward=cfg.arm.ik.servo_feedforward,
-            scheme="measured" if comp.inertial else "none",
+            scheme=scheme,
             accel_window_cycles=comp.accel_window_cycles,
             velocity_estimate_lag_s=velocity_estimate_lag_s,
+            velocity_from_angles=cfg.arm.encoders.enabled,
+            smoother_half_width=smoother_half_width(D),
         )
 
 
@@ -147,23 +173,22 @@ def _servo_zoh(model: LoopModel) -> tuple[Poly, Poly, Poly]:
     """(Nv, Nx, Dv): velocity Nv/Dv and position Nx/((z-1) Dv) of the servo's ZOH response."""
     w, zeta = model.servo_omega_n_rad_s, model.servo_zeta
     num, den = np.array([2 * zeta * w, w * w]), np.array([1.0, 2 * zeta * w, w * w])
-    if model.servo_lag_s > 0:
-        den = np.polymul(den, [model.servo_lag_s, 1.0])
     nv, dv, _ = signal.cont2discrete((num, den), model.dt, method="zoh")
     nx, dx, _ = signal.cont2discrete((num, np.r_[den, 0.0]), model.dt, method="zoh")
     dx_red, rem = np.polydiv(dx, [1.0, -1.0])  # the integrator's pole at z = 1
     if not (np.allclose(rem, 0.0, atol=1e-9) and np.allclose(dx_red, dv, atol=1e-9)):
         raise ValueError("the servo's position response is not its velocity's integral")
-    return np.ravel(nv), np.ravel(nx), dv
+    nv, nx = np.ravel(nv), np.ravel(nx)
+    if model.servo_lag_s > 0:  # the command path's lag, g z / (z - a) on the setpoint
+        a = math.exp(-model.dt / model.servo_lag_s)
+        nv, nx = (1.0 - a) * np.r_[nv, 0.0], (1.0 - a) * np.r_[nx, 0.0]
+        dv = np.polymul(dv, [1.0, -a])
+    return nv, nx, dv
 
 
-def arm_response(model: LoopModel) -> tuple[Poly, Poly]:
-    r"""P(z) = a_arm / a_v, (num, den): the arm's acceleration per unit virtual acceleration.
-
-    With :math:`G_v = N_v/(D_v z^L)`, :math:`G_x = N_x/((z-1) D_v z^L)` and the command
-    :math:`u (1 + k G_x) = (dt\,z/(z-1) + t_{lead} + k\,dt^2 z(z+1)/(2(z-1)^2))\,a_v`, the
-    pole at z = 1 cancels against :math:`a_{arm} = (z-1)/(z\,dt)\,G_v u`.
-    """
+def _command(model: LoopModel) -> tuple[Poly, Poly, Poly]:
+    r"""(cmd, loop, ff) of the tracking command: :math:`u = cmd\,D_v z^L / ((z-1)\,loop\,ff)\,a_v`
+    (ff the servo inverse's extra pole, [1] without it)."""
     nv, nx, dv = _servo_zoh(model)
     dt, k, lead = model.dt, model.k_track_1_s, model.lead_s
     dvl = np.polymul(dv, _zpow(model.command_latency_cycles))
@@ -175,14 +200,45 @@ def arm_response(model: LoopModel) -> tuple[Poly, Poly]:
     )
     # (1 + k Gx) (z-1)^2 = (z-1) [ (z-1) dvl + k nx ] / dvl
     loop = np.polyadd(np.polymul(zm1, dvl), k * nx)
-    den = dt * np.polymul([1.0, 0.0], loop)
+    ff = np.array([1.0])
     if model.servo_feedforward:  # + (z-1) / ((z-e) 2 zeta omega) a_v, times (z-1)^2
         w, zeta = model.servo_omega_n_rad_s, model.servo_zeta
         e = math.exp(-w / (2 * zeta) * dt)
-        ff = np.polymul(np.polymul(zm1, zm1), zm1) / (2 * zeta * w)
-        cmd = np.polyadd(np.polymul(cmd, [1.0, -e]), ff)
-        den = np.polymul(den, [1.0, -e])
-    num = np.polymul(nv, cmd)  # u = cmd dvl / ((z-1) loop); a = (z-1)/(z dt) nv/dvl u
+        ff_term = np.polymul(np.polymul(zm1, zm1), zm1) / (2 * zeta * w)
+        cmd = np.polyadd(np.polymul(cmd, [1.0, -e]), ff_term)
+        ff = np.array([1.0, -e])
+    return cmd, loop, ff
+
+
+def arm_response(model: LoopModel) -> tuple[Poly, Poly]:
+    r"""P(z) = a_arm / a_v, (num, den): the arm's acceleration per unit virtual acceleration.
+
+    With :math:`G_v = N_v/(D_v z^L)`, :math:`G_x = N_x/((z-1) D_v z^L)` and the command
+    :math:`u (1 + k G_x) = (dt\,z/(z-1) + t_{lead} + k\,dt^2 z(z+1)/(2(z-1)^2))\,a_v`, the
+    pole at z = 1 cancels against :math:`a_{arm} = (z-1)/(z\,dt)\,G_v u`.
+    """
+    nv, _, _ = _servo_zoh(model)
+    cmd, loop, ff = _command(model)
+    # u = cmd dvl / ((z-1) loop ff); a = (z-1)/(z dt) nv/dvl u
+    return np.polymul(nv, cmd), np.polymul(model.dt * np.polymul([1.0, 0.0], loop), ff)
+
+
+def smoothed_response(model: LoopModel) -> tuple[Poly, Poly]:
+    r"""S(z) P_x(z), (num, den): the encoder smoother's acceleration
+    (:class:`~app.control.joint_estimator.JointAccelerationSmoother`, half-width h) per unit
+    virtual acceleration, from the arm's sampled position
+    :math:`x_{arm} = G_x u = N_x\,cmd / ((z-1)^2\,loop\,ff)\,a_v`. The smoother's weights
+    annihilate lines, so its transfer function :math:`S(z) = z^{-2h}\sum_i w_i z^i` holds the
+    factor :math:`(z-1)^2` that cancels the double integrator (exactly, by division)."""
+    h = model.smoother_half_width
+    _, nx, _ = _servo_zoh(model)
+    cmd, loop, ff = _command(model)
+    weights = quadratic_acceleration_weights(h, model.dt)
+    sg, rem = np.polydiv(weights[::-1], [1.0, -2.0, 1.0])
+    if not np.allclose(rem, 0.0, atol=1e-6 * np.max(np.abs(weights))):
+        raise ValueError("the smoother's weights do not annihilate lines")
+    num = np.polymul(np.polymul(sg, nx), cmd)
+    den = np.polymul(np.polymul(_zpow(2 * h), loop), ff)
     return num, den
 
 
@@ -196,6 +252,9 @@ def residual(model: LoopModel) -> tuple[Poly, Poly]:
     if model.scheme == "virtual":
         minus_prev = (np.array([-1.0]), _zpow(1))
         return _add(sensed, minus_prev)
+    if model.scheme == "smoothed":  # the predictor's pairing: the smoother D cycles back
+        paired = _mul(_delay(D), smoothed_response(model))
+        return _add(sensed, (-paired[0], paired[1]))
     w = model.accel_window_cycles
     lag = max(D - (w - 1) // 2, 0)
     window = (np.ones(w) / w, _zpow(w - 1))  # (1 + z^-1 + ... + z^-(w-1)) / w
@@ -203,7 +262,14 @@ def residual(model: LoopModel) -> tuple[Poly, Poly]:
     if model.velocity_estimate_lag_s > 0:
         alpha = math.exp(-model.dt / model.velocity_estimate_lag_s)
         est = _mul(est, (np.array([1.0 - alpha, 0.0]), np.array([1.0, -alpha])))
-    measured = _mul(est, P)
+    if model.velocity_from_angles:  # (x(k) - x(k-1)) / dt = (z-1)/(z dt) x, x = P_x a_v
+        _, nx, _ = _servo_zoh(model)
+        cmd, loop, ff = _command(model)
+        # a = (z-1)/(z dt) v_reported, v_reported = (z-1)/(z dt) x: (z-1)^2 cancels P_x's
+        p_est = (np.polymul(nx, cmd), np.polymul(model.dt**2 * _zpow(2), np.polymul(loop, ff)))
+    else:
+        p_est = P
+    measured = _mul(est, p_est)
     return _add(sensed, (-measured[0], measured[1]))
 
 
@@ -259,6 +325,7 @@ class MassBound:
             "none": "without inertial compensation",
             "virtual": "with the virtual body's acceleration added back",
             "measured": "with the measured acceleration added back",
+            "smoothed": "with the encoder smoother's acceleration added back",
         }[mdl.scheme]
         return (
             f"controller.m[{axis}] = {m_kg:g} kg is unstable: the loop needs m > "

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from app.control.joint_estimator import (
+    MIN_HALF_WIDTH,
     JointAccelerationSmoother,
     quadratic_acceleration_weights,
+    smoother_half_width,
 )
 
 DT = 1e-3
@@ -101,3 +103,27 @@ def test_repeated_and_slower_samples_give_the_same_acceleration() -> None:
         t_sample = 2 * DT * (k // 2)  # a new state every other cycle, repeated between
         out = sm.update(0.5 * a * t_sample**2, t_sample)
     np.testing.assert_allclose(out, a, rtol=1e-6, atol=1e-6)
+
+
+def test_half_width_follows_the_sensor_delay_above_the_minimum() -> None:
+    """h = max(D, MIN_HALF_WIDTH): the window is centred on the wrench sample's instant once
+    the delay reaches the minimum, MIN_HALF_WIDTH - D cycles older below it."""
+    assert [smoother_half_width(d) for d in (0, 1, MIN_HALF_WIDTH, 10, 20)] == [
+        MIN_HALF_WIDTH,
+        MIN_HALF_WIDTH,
+        MIN_HALF_WIDTH,
+        10,
+        20,
+    ]
+
+
+def test_cubic_motion_is_read_at_the_window_centre() -> None:
+    """q = t^3: the estimate after sample t is 6 (t - h dt), the acceleration h cycles back
+    (a symmetric quadratic fit is exact for cubics at its centre); this is the lag the mass
+    bound models (app.control.mass_stability.smoothed_response)."""
+    h = 5
+    sm = JointAccelerationSmoother(DT, h)
+    for k in range(30):
+        t = k * DT
+        out = sm.update(np.full(7, t**3), t)
+    np.testing.assert_allclose(out, 6.0 * (29 - h) * DT, rtol=1e-6)

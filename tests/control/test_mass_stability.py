@@ -41,8 +41,11 @@ def test_ideal_arm_virtual_scheme_two_cycles() -> None:
 def test_measured_scheme_with_exact_velocities_cancels() -> None:
     """The measured acceleration at the sample's instant cancels the inertial feedback:
     no bound at all (the residual Q is zero)."""
-    cfg = _cfg("controller.compensation.inertial=true")
-    model = LoopModel.from_config(cfg, velocity_estimate_lag_s=0.0)
+    cfg = _cfg("controller.compensation.inertial=true", "controller.delay_compensation.mode=lead")
+    model = dataclasses.replace(
+        LoopModel.from_config(cfg, velocity_estimate_lag_s=0.0), velocity_from_angles=False
+    )
+    assert model.scheme == "measured"
     num, _ = residual(model)
     assert np.max(np.abs(num)) < 1e-12
     assert ratio_bound(residual(model)) == 0.0
@@ -51,24 +54,38 @@ def test_measured_scheme_with_exact_velocities_cancels() -> None:
 def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
     """|virtual acceleration| per cycle of the free-flight loop, simulated in the time
     domain: the servo J q'' = kp (int u - q) + kv (u - q') (J = 1) integrated with RK4 in 20
-    substeps per cycle, the command and the sensor through FIFOs (independent of the
-    z-domain algebra under test)."""
+    substeps per cycle, behind the command path's latency and first-order lag as
+    ServoCommandPath steps them; the sensor through a FIFO; the measured velocity either the
+    servo's own or (encoders) the filtered difference of position samples; the smoother's
+    acceleration as the least-squares quadratic through the last 2h + 1 positions
+    (np.polyfit, independent of the z-domain algebra under test)."""
     dt, w, z = model.dt, model.servo_omega_n_rad_s, model.servo_zeta
     D, L, win = model.sensor_delay_cycles, model.command_latency_cycles, model.accel_window_cycles
+    h = model.smoother_half_width
     ff_gain, ff_decay, ff_y = 1.0 / (2 * z * w), np.exp(-w / (2 * z) * dt), 0.0
+    gain = 1.0 - np.exp(-dt / model.servo_lag_s) if model.servo_lag_s > 0 else 1.0
+    alpha = (
+        1.0 - np.exp(-dt / model.velocity_estimate_lag_s) if model.velocity_estimate_lag_s else 1.0
+    )
     arm = np.zeros(3)  # x, v, integral of u
-    x_v, v_v, a_prev = 0.0, 0.0, 0.0
+    x_v, v_v, a_prev, setpoint, v_rep = 0.0, 0.0, 0.0, 0.0, 0.0
     cmds = deque([0.0] * L)
     v_arm = deque([0.0] * (D + win + 2), maxlen=D + win + 2)
+    x_arm = deque([0.0] * (2 * h + 1), maxlen=2 * h + 1)
+    smoothed = deque([0.0] * (D + 1), maxlen=D + 1)
     a_arm = deque([0.0] * (D + 1), maxlen=D + 1)
     lag = max(D - (win - 1) // 2, 0)
+    t_fit = np.arange(2 * h + 1) * dt
     out = []
     for k in range(int(seconds / dt)):
         f_s = -M_P * a_arm[0]  # the sample is D cycles old
+        smoothed.append(2.0 * np.polyfit(t_fit, np.array(x_arm), 2)[0])
         if model.scheme == "virtual":
             c = M_P * a_prev
         elif model.scheme == "measured":
             c = M_P * (v_arm[-1 - lag] - v_arm[-1 - lag - win]) / (win * dt)
+        elif model.scheme == "smoothed":
+            c = M_P * smoothed[0]
         else:
             c = 0.0
         kick = 1.0 if k == 0 else 0.0  # an impulse of 1 N s / dt at the start
@@ -81,10 +98,15 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
             ff = (ff_y + a_v) * ff_gain
             ff_y = ff_decay * ff_y + (ff_decay - 1.0) * a_v
         cmds.append(v_v + model.lead_s * a_v + ff + model.k_track_1_s * (x_v - arm[0]))
-        u = cmds.popleft()
-        v_before = arm[1]
-        arm = servo_cycle(arm, u, w, z, dt)
-        v_arm.append(arm[1])
+        setpoint += gain * (cmds.popleft() - setpoint)
+        v_before, x_before = arm[1], arm[0]
+        arm = servo_cycle(arm, setpoint, w, z, dt)
+        measured_v = arm[1]
+        if model.velocity_from_angles:
+            v_rep += alpha * ((arm[0] - x_before) / dt - v_rep)
+            measured_v = v_rep
+        v_arm.append(measured_v)
+        x_arm.append(arm[0])
         a_arm.append((arm[1] - v_before) / dt)
         out.append(abs(a_v))
     return np.array(out)
@@ -98,17 +120,29 @@ def _grows(model: LoopModel, m_kg: float) -> bool:
 
 
 @pytest.mark.parametrize(
-    "scheme, window, ff",
-    [("none", 1, False), ("virtual", 1, False), ("measured", 5, False), ("none", 1, True)],
+    "scheme, window, ff, delay_s",
+    [
+        ("none", 1, False, 0.001),
+        ("virtual", 1, False, 0.001),
+        ("measured", 5, False, 0.001),
+        ("none", 1, True, 0.001),
+        ("smoothed", 1, False, 0.001),
+        ("smoothed", 1, False, 0.01),
+        ("smoothed", 1, True, 0.001),
+    ],
     ids=str,
 )
-def test_bound_matches_time_domain_simulation(scheme: str, window: int, ff: bool) -> None:
+def test_bound_matches_time_domain_simulation(
+    scheme: str, window: int, ff: bool, delay_s: float
+) -> None:
     """The loop simulated cycle by cycle settles 10 % above the bound and grows 10 % below
-    it, for each compensation scheme, with and without the servo inverse (astro_landing's
-    delays, PI servo and tracking; the simulation has no extra servo or estimate lag)."""
-    base = LoopModel.from_config(_cfg(), velocity_estimate_lag_s=0.0)
+    it, for each compensation scheme, with and without the servo inverse, with astro_landing's
+    realistic arm (latency, the drive's 3 ms lag, encoder velocities from filtered angle
+    differences, the smoother's window of h = max(D, 5))."""
+    base = LoopModel.from_config(_cfg(f"sensor.delay_s={delay_s}"))
+    assert base.servo_lag_s > 0 and base.velocity_from_angles and base.velocity_estimate_lag_s > 0
     model = dataclasses.replace(
-        base, scheme=scheme, accel_window_cycles=window, servo_feedforward=ff, servo_lag_s=0.0
+        base, scheme=scheme, accel_window_cycles=window, servo_feedforward=ff
     )
     m_min = ratio_bound(residual(model)) * M_P
     assert m_min > 0.5
@@ -122,17 +156,18 @@ def test_former_scheme_bound_explains_the_divergence() -> None:
     velocities, no drive lag, no delay compensation)."""
     cfg = _cfg("controller.delay_compensation.mode='off'")
     base = LoopModel.from_config(cfg, velocity_estimate_lag_s=0.0)
-    model = dataclasses.replace(base, scheme="virtual", servo_lag_s=0.0)
+    model = dataclasses.replace(base, scheme="virtual", servo_lag_s=0.0, velocity_from_angles=False)
     assert 4.0 < ratio_bound(residual(model)) * M_P < 6.0
 
 
 def test_unstable_mass_is_refused_naming_the_bound() -> None:
-    """Without inertial compensation a 1 kg virtual mass is below the bound: the controller
-    refuses it at construction, naming controller.m[0] and the bound in kg."""
-    cfg = _cfg("controller.m=[1,1,1,0.5,0.5,0.5]")
+    """Without inertial compensation a 0.7 kg virtual mass is below the bound (0.88 kg with
+    the realistic arm): the controller refuses it at construction, naming controller.m[0]
+    and the bound in kg."""
+    cfg = _cfg("controller.m=[0.7,0.7,0.7,0.5,0.5,0.5]")
     bound = mass_bound(cfg, EmulationController.payload_model(cfg).mass_kg)
-    assert 1.0 < bound.mass_kg < 4.62
-    with pytest.raises(ConfigError, match=r"controller\.m\[0\] = 1 kg is unstable") as exc:
+    assert 0.7 < bound.mass_kg < 4.62
+    with pytest.raises(ConfigError, match=r"controller\.m\[0\] = 0\.7 kg is unstable") as exc:
         EmulationController(cfg)
     assert f"m > {bound.mass_kg:.3g} kg" in str(exc.value)
 
@@ -153,9 +188,10 @@ def test_cli_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     """`mgemu run` with an unstable m exits 2 with the reason, before running."""
     from app.cli import main
 
-    rc = main(["run", "astro_landing", "--no-log", "--set", "controller.m=[1,1,1,0.5,0.5,0.5]"])
+    m = "controller.m=[0.7,0.7,0.7,0.5,0.5,0.5]"
+    rc = main(["run", "astro_landing", "--no-log", "--set", m])
     assert rc == 2
-    assert "controller.m[0] = 1 kg is unstable: the loop needs m >" in capsys.readouterr().err
+    assert "controller.m[0] = 0.7 kg is unstable: the loop needs m >" in capsys.readouterr().err
 
 
 @pytest.mark.slow
