@@ -31,6 +31,18 @@ force is shifted by :math:`m_p(a(t-2D) - a(t-D))`). Measured on astro_landing at
 -1.7 % restitution error; pairing the regression's force exactly (a(t - D)) with the same
 extrapolation: -3.5 %; the virtual body's acceleration as "now": the arm rocks and faults
 on the sensor's torque range (Ty); no extrapolation (a(t - D) as "now"): -13 %.
+
+The exact pairing is right for velocity_profile and wrong for astro_landing (measured at
+10 ms, realistic arm; the present pairing: +4.1 % and -1.7 %): a(t - D) for both the
+regression's force and the put-back gives +0.04 % (5 ms: -0.3 %) on velocity_profile but
+-12.9 % (5 ms: -7.0 %) on astro_landing; with a linear extrapolation as the put-back,
++3.3 % and -3.5 %. Likely why: astro_landing's mat is damped (zeta = 0.7, 535 N s/m);
+over 10 ms its damper force changes by c dv ~ 7 N of a 32 N peak, which a stiffness-only
+prediction cannot move, and the present pairing's extra inertial term stands in for it.
+A regression on position and (encoder) velocity with the exact pairing gives astro_landing
++1.6 % (0 / 5 / 20 ms: +1.9 / +2.2 / -4.3 %) with a 20-cycle window but velocity_profile
++4.4 %, and +0.9 % / -10.6 % with 5 cycles: no setting serves both yet, so the present
+pairing stays.
 """
 
 from __future__ import annotations
