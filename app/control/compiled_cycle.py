@@ -82,6 +82,9 @@ class CompiledStages:
         v[0:3] = virtual.p_W
         v[3:7] = virtual.quat_W
         v[7:13] = virtual.twist_W
+        inverse = self._tracker.servo_inverse
+        if inverse is not None:  # the command is linear in the twist: the servo inverse adds
+            v[7:13] += inverse.step(virtual.accel_W)
         v[13:19] = virtual.accel_W
         out = np.empty(k.TRACK_SIZE)
         k.track_ik(q, front.block, v, self._ik_params, out)

@@ -199,12 +199,19 @@ def test_ik_non_finite_inputs_give_the_reference_reason(ctl):
 
 
 @settings(max_examples=15, deadline=None)
-@given(seed=seeds, mode=st.sampled_from(["off", "passivity", "predictor"]))
-def test_whole_controller_matches_reference(seed, mode):
+@given(
+    seed=seeds,
+    mode=st.sampled_from(["off", "passivity", "predictor"]),
+    feedforward=st.booleans(),
+)
+def test_whole_controller_matches_reference(seed, mode, feedforward):
     """EmulationController compiled and reference, fed the same 40 random cycles of
-    emulation (moving arm, contact wrench, any delay compensation), give the same
-    outputs to 1e-12: the two pipelines cannot drift apart."""
-    cfg = config.with_values(CFG, {"controller.delay_compensation.mode": mode})
+    emulation (moving arm, contact wrench, any delay compensation, with or without the
+    servo inverse), give the same outputs to 1e-12: the two pipelines cannot drift apart."""
+    cfg = config.with_values(
+        CFG,
+        {"controller.delay_compensation.mode": mode, "arm.ik.servo_feedforward": feedforward},
+    )
     pair = [EmulationController(cfg, compiled=c) for c in (True, False)]
     rng = np.random.default_rng(seed)
     q = np.deg2rad(cfg.arm.home_deg) + rng.normal(0, 0.1, 7)
