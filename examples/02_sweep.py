@@ -1,7 +1,10 @@
 """02 · A parameter sweep: restitution error against the F/T sensor's delay.
 
 Runs one velocity-profile experiment per sensor delay (in worker processes), then prints
-the emulation's restitution beside the reference's for each, as ``mgemu sweep`` does.
+the emulation's restitution beside the reference's for each, as ``mgemu sweep`` does: once
+on the preset's realistic arm (encoders, command latency, drive lag: ``arm.encoders``,
+``arm.servo``) and once on an ideal arm (exact joint readings, no latency or lag), so the
+sensor delay's share of the error stands apart from the arm's own.
 
     python3 examples/02_sweep.py              # 0, 5, 10, 20 ms
     python3 examples/02_sweep.py --short      # 0 and 10 ms, shorter runs
@@ -11,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from app.config import load
+from app.config import Config, load
 from app.experiments.sweep import run_sweep
 
 
@@ -23,8 +26,19 @@ def main(argv: list[str] | None = None) -> None:
     overrides = (
         ["experiment.start_height_m=0.04", "experiment.duration_s=1.2"] if args.short else []
     )
-    cfg = load("velocity_profile", overrides)
+    ideal = [
+        "arm.encoders.enabled=false",
+        "controller.command_latency_s=0",
+        "arm.servo.velocity_time_constant_s=0",
+    ]
+    for arm, extra in (("realistic", []), ("ideal", ideal)):
+        cfg = load("velocity_profile", overrides + extra)
+        print(f"{arm} arm:")
+        _sweep(cfg, delays_s)
 
+
+def _sweep(cfg: Config, delays_s: list[float]) -> None:
+    """One row per sensor delay: restitution of both worlds and the error [%]."""
     rows = run_sweep(
         cfg,
         "sensor.delay_s",
