@@ -85,11 +85,14 @@ class Session:
         records carry no truth and the rig computes none (ask :meth:`truth`)."""
         self.cfg = cfg
         self.dt = cfg.loop.dt
-        self.rig = rig if rig is not None else make_rig(cfg)
         self.recorder = recorder
         self.schedule = Schedule.from_config(cfg)
         self.body = emulated_body(cfg)
         self.controller = EmulationController(cfg)
+        # The rig last: a hardware rig opens its arm session here, whose lease runs out
+        # when the host goes quiet, so the slow construction (the compiled cycle, the
+        # models) is done before it, not between its HELLO and the first cycle.
+        self.rig = rig if rig is not None else make_rig(cfg)
         self.reference = None
         if cfg.experiment.reference and self.rig.simulated:
             from app.sim.reference import ReferenceWorld

@@ -104,3 +104,26 @@ def test_engine_process_runs_the_fake_rig(tmp_path):
         proc = h._proc
         h.close()
     assert proc is not None and not proc.is_alive()  # close() ended the engine process
+
+
+def test_the_arm_session_opens_after_the_slow_construction(monkeypatch):
+    """A hardware rig's make_rig opens the arm session (HELLO), which the bridge ends when
+    the host sends nothing for its 1 s lease; the controller (the compiled cycle, the
+    models) is built before it, so a loaded machine cannot spend the lease on that."""
+    import app.engine.session as session_mod
+
+    order: list[str] = []
+    real_controller, real_make_rig = session_mod.EmulationController, session_mod.make_rig
+
+    def controller(cfg):  # noqa: ANN001, ANN202
+        order.append("controller")
+        return real_controller(cfg)
+
+    def make_rig(cfg):  # noqa: ANN001, ANN202
+        order.append("rig")
+        return real_make_rig(cfg)
+
+    monkeypatch.setattr(session_mod, "EmulationController", controller)
+    monkeypatch.setattr(session_mod, "make_rig", make_rig)
+    session_mod.Session(config.load("astro_landing", ["experiment.reference=false"]))
+    assert order == ["controller", "rig"]
