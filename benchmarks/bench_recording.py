@@ -16,7 +16,8 @@ With --lag: how far the file is behind the loop (``ProcessRecorder.lag_s``, samp
 and free-running as fast as the machine allows (``mgemu run``) without and with
 ``max_lag_s``; the budget of issue 10 is 1 s.
 
-Run: python benchmarks/bench_recording.py [--cycles 5000] [--work-us 300] [--engine|--lag]
+Run from the repository root (it draws its records from tests/recording/synth.py):
+python3 -m benchmarks.bench_recording [--cycles 5000] [--work-us 300] [--engine|--lag]
 """
 
 from __future__ import annotations
@@ -33,52 +34,16 @@ import numpy as np
 
 from app.config import Config, to_yaml
 from app.recording import ProcessRecorder
-from app.types.telemetry import BodyTruth, CycleRecord
+from app.types.telemetry import CycleRecord
+from tests.recording.synth import smooth_cycles
 
 RECORDERS: dict[str, type] = {"process": ProcessRecorder}
 
 
-def _body(t: float, rng: np.random.Generator) -> BodyTruth:
-    s = np.sin(t * np.arange(1, 19))
-    return BodyTruth(
-        p_B_W=0.3 + 0.01 * s[:3],
-        quat_W_B=np.array([1.0, 0.0, 0.0, 0.0]) + 1e-3 * s[:4],
-        twist_B_W=0.1 * s[:6],
-        q_limbs_rad=s,
-        foot_force_W=np.maximum(s.reshape(6, 3), 0.0),
-        com_W=0.3 + 0.01 * s[3:6],
-        vcom_W=0.1 * s[6:9] + 1e-4 * rng.standard_normal(3),
-    )
-
-
 def make_cycles(n: int, truth: bool, seed: int = 0) -> list[CycleRecord]:
-    """Smooth signals plus sensor-like noise (compresses like a real session)."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for i in range(n):
-        t = i * 1e-3
-        s = np.sin(t * np.arange(1, 8))
-        out.append(
-            CycleRecord(
-                t_s=t,
-                wrench_raw_S=s[:6] + 0.006 * rng.standard_normal(6),
-                wrench_comp_B_W=s[:6] + 0.006 * rng.standard_normal(6),
-                q_arm_rad=s,
-                qd_arm_rad_s=s,
-                qd_cmd_rad_s=s,
-                p_tip_W=0.5 + 0.01 * s[:3],
-                quat_W_tip=np.array([0.0, 1.0, 0.0, 0.0]),
-                dx=0.01 * s[:6],
-                v=0.1 * s[:6],
-                twist_cmd_W=0.1 * s[:6],
-                safety_state="RUNNING",
-                truth=_body(t, rng) if truth else None,
-                reference=_body(t, rng) if truth else None,
-                q_arm_true_rad=s if truth else None,
-                extra={"energy_J": float(s[0])},
-            )
-        )
-    return out
+    """Smooth signals plus sensor-like noise (compresses like a real session); truth:
+    the body truth and the reference world in every cycle, else neither."""
+    return smooth_cycles(n, seed=seed, reference_until=n, truth=truth)
 
 
 def put_baseline_us(recs: list[CycleRecord]) -> float:

@@ -73,7 +73,9 @@ def params() -> list[tuple[float, dict[str, object]]]:
     ]
 
 
-def _smooth_body(t: float, rng: np.random.Generator) -> BodyTruth:
+def smooth_body(t: float, rng: np.random.Generator) -> BodyTruth:
+    """A BodyTruth of smooth signals at time ``t`` [s], with sensor-like noise on the
+    centre-of-mass velocity (draws three numbers from ``rng``)."""
     s = np.sin(t * np.arange(1, 19))
     return BodyTruth(
         p_B_W=0.3 + 0.01 * s[:3],
@@ -86,12 +88,15 @@ def _smooth_body(t: float, rng: np.random.Generator) -> BodyTruth:
     )
 
 
-def smooth_cycles(n: int, seed: int = 7, reference_until: int = 150) -> list[CycleRecord]:
-    """n cycles of smooth signals plus sensor-like noise, truth throughout, the reference
-    world for the first ``reference_until`` (the records of data/json_log_v1.mcap).
+def smooth_cycles(
+    n: int, seed: int = 7, reference_until: int = 150, truth: bool = True
+) -> list[CycleRecord]:
+    """n cycles of smooth signals plus sensor-like noise (they compress like a real
+    session); with ``truth`` the body truth throughout and the reference world for the
+    first ``reference_until``, else neither (a hardware-like log).
 
-    A frozen copy of benchmarks/bench_recording.make_cycles as it was when the fixture
-    was written: the fixture's values depend on it, the benchmark may change."""
+    The defaults make the records of data/json_log_v1.mcap (test_json_logs holds them to
+    it); benchmarks/bench_recording.py draws its records here too."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
@@ -99,8 +104,8 @@ def smooth_cycles(n: int, seed: int = 7, reference_until: int = 150) -> list[Cyc
         s = np.sin(t * np.arange(1, 8))
         wrench_raw_S = s[:6] + 0.006 * rng.standard_normal(6)
         wrench_comp_B_W = s[:6] + 0.006 * rng.standard_normal(6)
-        truth = _smooth_body(t, rng)
-        reference = _smooth_body(t, rng)
+        body_truth = smooth_body(t, rng) if truth else None
+        reference = smooth_body(t, rng) if truth else None  # drawn each cycle: same stream
         out.append(
             CycleRecord(
                 t_s=t,
@@ -115,9 +120,9 @@ def smooth_cycles(n: int, seed: int = 7, reference_until: int = 150) -> list[Cyc
                 v=0.1 * s[:6],
                 twist_cmd_W=0.1 * s[:6],
                 safety_state="RUNNING",
-                truth=truth,
+                truth=body_truth,
                 reference=reference if i < reference_until else None,
-                q_arm_true_rad=s,
+                q_arm_true_rad=s if truth else None,
                 extra={"energy_J": float(s[0])},
             )
         )
