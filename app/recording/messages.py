@@ -17,8 +17,11 @@ R_F_B = Rx(pi) (the same chain as app/model/mount.py). So
 from __future__ import annotations
 
 import math
+import operator
 import struct
+from collections.abc import Callable, Mapping
 from functools import cache
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -111,11 +114,6 @@ _CT = _own("mgemu.Contacts")
 _CSET = _own("mgemu.ContactSet")
 _EV = _own("mgemu.Event")
 _PAR = _own("mgemu.Parameters")
-_PS = _own("mgemu.PlanSample")
-_PE = _own("mgemu.PlanError")
-_LP = _own("mgemu.LinkPacket")
-_PV = _own("mgemu.PlanVerdict")
-_PC = _own("mgemu.PlanComparison")
 _WR = _own("mgemu.WrenchRaw")["wrench_S"]
 _WC = _own("mgemu.WrenchCompensated")["wrench_comp_B_W"]
 assert all(f[1][0] == "t_s" for f in proto.OWN_MESSAGES.values() if f[0][0] == "timestamp")
@@ -393,53 +391,72 @@ def _nan(x: float | None) -> float:
     return math.nan if x is None else float(x)
 
 
+class PreviewChannel(NamedTuple):
+    """What one ``/preview/*`` channel carries; its schema is ``channels.TOPICS[topic]``,
+    written field by field in the schema's order (after ``timestamp`` and ``t_s``)."""
+
+    record: type
+    """The record type written on it."""
+    world: str | None = None
+    """The PlanSample world it carries (None: every record of ``record``)."""
+    fields: Mapping[str, Callable[[Any], Any]] = MappingProxyType({})
+    """Schema field -> its value from a record, where it is not the record's attribute
+    of the same name."""
+
+
+PREVIEW_CHANNELS: dict[str, PreviewChannel] = {
+    **{
+        f"/preview/predicted/{w}": PreviewChannel(PlanSample, world=w)
+        for w in ("emulation", "reference")
+    },
+    "/preview/error": PreviewChannel(PlanError),
+    "/preview/link": PreviewChannel(
+        LinkRecord, fields={"step": lambda r: float(r.step), "delay_s": lambda r: _nan(r.delay_s)}
+    ),
+    "/preview/verdict": PreviewChannel(
+        PlanVerdict, fields={"checks_json": lambda r: _json(list(r.checks))}
+    ),
+    "/preview/comparison": PreviewChannel(
+        PlanComparisonRecord,
+        fields={
+            "link_json": lambda r: _json(dict(r.link)),
+            "comparison_json": lambda r: _json(dict(r.comparison)),
+            "extra_json": lambda r: _json(dict(r.extra)),
+        },
+    ),
+}
+"""Every ``/preview/*`` channel (channels.PREVIEW_TOPICS) and what it carries."""
+
+_WRITERS: dict[tuple[str, bool], Callable[[int, Any], bytes]] = {
+    ("string", False): wire.string,
+    ("double", False): wire.double,
+    ("double", True): wire.packed_doubles,
+}
+
+
+def _preview_encoder(
+    topic: str, channel: PreviewChannel
+) -> list[tuple[Callable[[int, Any], bytes], int, Callable[[Any], Any]]]:
+    """(writer, field number, value of a record) of each field after ``t_s``."""
+    schema = ch.TOPICS[topic]
+    numbers = proto.field_numbers(schema)
+    out = []
+    for name, kind, repeated in proto.OWN_MESSAGES[schema][2:]:
+        if (kind, repeated) not in _WRITERS:  # pragma: no cover - a schema change
+            raise RecordingError(f"{topic}: no writer for field {name} ({kind})")
+        value = channel.fields.get(name, operator.attrgetter(name))
+        out.append((_WRITERS[kind, repeated], numbers[name], value))
+    return out
+
+
+_PREVIEW_TOPIC = {(c.record, c.world): t for t, c in PREVIEW_CHANNELS.items()}
+_PREVIEW_ENCODERS = {t: _preview_encoder(t, c) for t, c in PREVIEW_CHANNELS.items()}
+
+
 def preview_message(item: PreviewItem, ts: bytes) -> tuple[str, bytes]:
     """(topic, message) of one ``/preview/*`` record."""
-    head, p, d, s = ts + _t(item.t_s), wire.packed_doubles, wire.double, wire.string
-    body: tuple[bytes, ...]
-    if isinstance(item, PlanSample):
-        body = (
-            s(_PS["world"], item.world),
-            d(_PS["t_plan_s"], item.t_plan_s),
-            p(_PS["p_B_W"], item.p_B_W),
-            p(_PS["quat_W_B"], item.quat_W_B),
-            p(_PS["v_B_W"], item.v_B_W),
-            p(_PS["w_B_W"], item.w_B_W),
-        )
-        return f"/preview/predicted/{item.world}", head + b"".join(body)
-    if isinstance(item, PlanError):
-        body = (
-            d(_PE["t_plan_s"], item.t_plan_s),
-            d(_PE["position_error_m"], item.position_error_m),
-            d(_PE["attitude_error_rad"], item.attitude_error_rad),
-            d(_PE["velocity_error_m_s"], item.velocity_error_m_s),
-            d(_PE["angular_velocity_error_rad_s"], item.angular_velocity_error_rad_s),
-        )
-        return "/preview/error", head + b"".join(body)
-    if isinstance(item, LinkRecord):
-        body = (
-            s(_LP["direction"], item.direction),
-            s(_LP["kind"], item.kind),
-            d(_LP["step"], float(item.step)),
-            s(_LP["status"], item.status),
-            d(_LP["sent_s"], item.sent_s),
-            d(_LP["delay_s"], _nan(item.delay_s)),
-        )
-        return "/preview/link", head + b"".join(body)
-    if isinstance(item, PlanVerdict):
-        body = (
-            s(_PV["source"], item.source),
-            s(_PV["verdict"], item.verdict),
-            s(_PV["checks_json"], _json(list(item.checks))),
-        )
-        return "/preview/verdict", head + b"".join(body)
-    if isinstance(item, PlanComparisonRecord):
-        body = (
-            s(_PC["plan"], item.plan),
-            s(_PC["status"], item.status),
-            s(_PC["link_json"], _json(dict(item.link))),
-            s(_PC["comparison_json"], _json(dict(item.comparison))),
-            s(_PC["extra_json"], _json(dict(item.extra))),
-        )
-        return "/preview/comparison", head + b"".join(body)
-    raise RecordingError(f"not a /preview record: {type(item).__name__}")
+    topic = _PREVIEW_TOPIC.get((type(item), getattr(item, "world", None)))
+    if topic is None:
+        raise RecordingError(f"not a /preview record: {item!r:.120}")
+    body = (write(number, value(item)) for write, number, value in _PREVIEW_ENCODERS[topic])
+    return topic, ts + _t(item.t_s) + b"".join(body)
