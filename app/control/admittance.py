@@ -158,9 +158,9 @@ def spectral_radius(
             lam_over = np.where(K > 0.0, -2.0 * K / (C + root), 0.0)  # (-C + root)/(2m)
         lam = np.where(K == 0.0, -C / m, np.where(disc < 0.0, -C / (2.0 * m), lam_over))
         return np.exp(lam * dt)
-    det = 1.0 - dt * C / m
-    tr = 2.0 - dt * dt * K / m - dt * C / m
-    disc = tr * tr - 4.0 * det
+    a, b = dt * dt * K / m, dt * C / m
+    det, tr = 1.0 - b, 2.0 - a - b
+    disc = (a + b) ** 2 - 4.0 * a  # = tr^2 - 4 det, without cancelling 4 against 4
     root = np.sqrt(np.maximum(disc, 0.0))
     real = np.maximum(np.abs(tr + root), np.abs(tr - root)) / 2.0
     complex_ = np.sqrt(np.maximum(det, 0.0))

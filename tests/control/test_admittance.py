@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import mpmath
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -135,22 +136,62 @@ def test_paper_footnote_parameters_accepted() -> None:
     assert np.all(rho == 1.0)
 
 
-@settings(max_examples=60, deadline=None)
+ULPS = 4 * np.finfo(float).eps
+"""The float rounding allowed on each input and on the output (4 ulps)."""
+
+
+def _radius_mp(
+    m: float, K: float, C: float, disc: str, moved: tuple[float, float, float] = (0, 0, 0)
+) -> mpmath.mpf:
+    r"""The spectral radius from the closed form, in 80-digit arithmetic from the exact
+    float inputs (``moved``: relative changes of m, K, C): explicit, the largest
+    \|lambda\| of eq. (3)'s matrix [[1 - dt^2 K/m, dt (1 - dt C/m)], [-dt K/m, 1 - dt C/m]]
+    from lambda^2 - tr lambda + det = 0; exact, exp(dt max Re s) over the roots of
+    m s^2 + C s + K = 0. With K = 0 the position mode (lambda = 1) is left out, as
+    spectral_radius does."""
+    with mpmath.workdps(80):
+        m_, K_, C_ = (
+            mpmath.mpf(x) * (1 + mpmath.mpf(e)) for x, e in zip((m, K, C), moved, strict=True)
+        )
+        dt = mpmath.mpf(DT)
+        if disc == "exact":
+            if K == 0.0:
+                return mpmath.exp(-dt * C_ / m_)
+            root = mpmath.sqrt(C_ * C_ - 4 * K_ * m_)  # imaginary when underdamped
+            return mpmath.exp(dt * mpmath.re((-C_ + root) / (2 * m_)))
+        s_ = 1 - dt * C_ / m_
+        if K == 0.0:
+            return abs(s_)
+        tr, det = 1 - dt * dt * K_ / m_ + s_, s_
+        root = mpmath.sqrt(tr * tr - 4 * det)
+        return max(abs((tr + root) / 2), abs((tr - root) / 2))
+
+
+# Gains are 0 or at least 1e-3 (N/m, N s/m): then the decay per step 1 - rho is 0 or
+# >= ~1e-8, so the float rounding of rho near 1 (~1e-15) is < 1e-7 of it and a law off
+# by any factor fails. Below that, 1 - rho is under the float resolution of rho and any
+# law giving rho ~ 1 would pass (as the eigenvalue check before did); such gains are no
+# spring and no damper at all.
+@settings(max_examples=100, deadline=None)
 @given(
     m=st.floats(0.05, 20.0),
-    K=st.floats(0.0, 2000.0) | st.just(0.0),
-    C=st.floats(0.0, 50.0) | st.just(0.0),
+    K=st.floats(1e-3, 2000.0) | st.just(0.0),
+    C=st.floats(1e-3, 50.0) | st.just(0.0),
     disc=st.sampled_from(["exact", "explicit"]),
 )
-def test_spectral_radius_matches_eigenvalues(m: float, K: float, C: float, disc: str) -> None:
-    """spectral_radius equals the largest |eigenvalue| of the per-axis update matrix."""
-    from app.control.admittance import update_matrices
-
-    p = params(m, K, C)
-    phi = update_matrices(p, DT, disc)[0][0]  # type: ignore[arg-type]
-    eig = np.abs(np.linalg.eigvals(phi))
-    expected = eig.max() if K > 0 else abs(phi[1, 1])
-    assert spectral_radius(p, DT, disc)[0] == pytest.approx(expected, rel=1e-9, abs=1e-12)  # type: ignore[arg-type]
+def test_spectral_radius_matches_the_closed_form(m: float, K: float, C: float, disc: str) -> None:
+    """spectral_radius's decay per step 1 - rho equals the closed form's (80 digits) to
+    what rounding its inputs and output by 4 ulps can change, which is < 1e-4 of it."""
+    rho = float(spectral_radius(params(m, K, C), DT, disc)[0])  # type: ignore[arg-type]
+    ref = _radius_mp(m, K, C, disc)
+    # how far the closed form moves with an input rounded (near critical damping the
+    # radius is the square root of a discriminant near 0), plus rho's own rounding
+    moves = [tuple(e * ULPS * (i == j) for j in range(3)) for i in range(3) for e in (-1, 1)]
+    sensitivity = max(abs(_radius_mp(m, K, C, disc, mv) - ref) for mv in moves)  # type: ignore[arg-type]
+    tol = float(sensitivity) + ULPS * max(1.0, float(ref))
+    decay, decay_ref = 1.0 - rho, 1 - ref
+    assert abs(decay - decay_ref) <= tol, (decay, float(decay_ref), tol)
+    assert decay_ref == 0 or tol <= 1e-4 * abs(decay_ref), "a wrong law could pass here"
 
 
 def test_ballistic_momentum_exact() -> None:
