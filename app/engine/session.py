@@ -17,7 +17,7 @@ from app.control.emulation import EmulationController
 from app.control.safety import SafetyInputs
 from app.control.schedule import Schedule
 from app.errors import EmulatorError
-from app.model.emulated import emulated_body
+from app.model.emulated import check_reference_body, emulated_body
 from app.model.start_pose import default_start
 from app.types.rig import Rig
 from app.types.telemetry import BodyTruth, CycleRecord, Event
@@ -89,9 +89,12 @@ class Session:
         self.recorder = recorder
         self.schedule = Schedule.from_config(cfg)
         self.body = emulated_body(cfg)
+        with_reference = cfg.experiment.reference and self.rig.simulated
+        if with_reference:
+            check_reference_body(cfg, self.body, " (or set experiment.reference: false)")
         self.controller = EmulationController(cfg)
         self.reference = None
-        if cfg.experiment.reference and self.rig.simulated:
+        if with_reference:
             from app.sim.reference import ReferenceWorld
 
             self.reference = ReferenceWorld(

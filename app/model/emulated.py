@@ -44,29 +44,35 @@ class EmulatedBody(NamedTuple):
 
 
 def emulated_body(cfg: Config) -> EmulatedBody:
-    """The free body eq. (1) emulates with this configuration, for the reference world."""
+    """The free body eq. (1) emulates with this configuration (the reference world's, when
+    it runs: :func:`check_reference_body`)."""
     props = payload_properties(cfg.robot)
     m = np.asarray(cfg.controller.m, dtype=float)
     m_trans = float(m[2])  # the reference body has one mass: take the vertical axis
-    if cfg.controller.compensation.inertial:
-        extra = m_trans - props.mass_kg
-    else:
-        extra = m_trans
-    if extra < 0.0:
-        floor = reference_mass_floor_kg(cfg)
-        if m_trans < floor:
-            raise ConfigError(
-                f"controller.m[2] = {m_trans:g} kg: the reference world cannot represent a "
-                f"body this light; it would take {-extra:g} kg off the robot's "
-                f"{props.mass_kg:.3g} kg, but keeps its limbs and {BASE_MASS_FLOOR:.0%} of "
-                f"its base: m >= {floor:.3g} kg (or set experiment.reference: false)"
-            )
+    extra = m_trans - props.mass_kg if cfg.controller.compensation.inertial else m_trans
     return EmulatedBody(
         mass_kg=props.mass_kg + extra,
         extra_mass_kg=extra,
         extra_inertia_diag=m[3:6].copy(),
         payload_mass_kg=props.mass_kg,
     )
+
+
+def check_reference_body(cfg: Config, body: EmulatedBody, hint: str = "") -> None:
+    """Refuse (ConfigError naming controller.m[2] and the least mass, then ``hint``) a
+    body the reference world cannot build: lighter than :func:`reference_mass_floor_kg`.
+    Only where a reference world is built: the emulation itself has no such floor."""
+    if body.extra_mass_kg >= 0.0:
+        return
+    floor = reference_mass_floor_kg(cfg)
+    m_trans = float(cfg.controller.m[2])
+    if m_trans < floor:
+        raise ConfigError(
+            f"controller.m[2] = {m_trans:g} kg: the reference world cannot represent a "
+            f"body this light; it would take {-body.extra_mass_kg:g} kg off the robot's "
+            f"{body.payload_mass_kg:.3g} kg, but keeps its limbs and {BASE_MASS_FLOOR:.0%} "
+            f"of its base: m >= {floor:.3g} kg{hint}"
+        )
 
 
 def emulated_com_velocity(

@@ -26,7 +26,7 @@ from app.config import G_EARTH, Config
 from app.errors import EmulatorError
 from app.maths.rotations import matrix_to_quat, rot_x, rot_y
 from app.model import astro, mjcf
-from app.model.emulated import emulated_body
+from app.model.emulated import check_reference_body, emulated_body
 from app.sim.reference import ReferenceWorld
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -81,6 +81,7 @@ class LandingWorld:
 
     def __init__(self, cfg: Config) -> None:
         body = emulated_body(cfg)
+        check_reference_body(cfg, body)
         self.cfg = cfg
         self.body = body
         self.placer = ReferenceWorld(cfg, body.extra_mass_kg, body.extra_inertia_diag)
