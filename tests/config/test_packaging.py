@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+import app
 from app import cli, config
 
 REPO = Path(__file__).resolve().parents[2]
@@ -26,7 +27,7 @@ def test_every_config_file_is_package_data():
     ]["app"]
     files = [p for p in config.PACKAGE_CONFIG_DIR.rglob("*") if p.is_file()]
     assert len(files) >= 7
-    assert config.PACKAGE_CONFIG_DIR.parent == Path(config.__file__).parent
+    assert config.PACKAGE_CONFIG_DIR.parent == Path(app.__file__).parent
     for p in files:
         rel = p.relative_to(REPO / "app").as_posix()
         assert any(fnmatch.fnmatch(rel, g) and rel.count("/") == g.count("/") for g in globs), rel
