@@ -9,12 +9,7 @@ import pytest
 from app.config import Config, with_values
 from app.errors import ConfigError
 from app.model import astro
-from app.model.emulated import (
-    check_reference_body,
-    emulated_body,
-    emulated_com_velocity,
-    reference_mass_floor_kg,
-)
+from app.model.emulated import emulated_body, emulated_com_velocity, reference_mass_floor_kg
 from app.model.start_pose import default_start
 from app.sim.reference import ReferenceWorld
 
@@ -137,6 +132,8 @@ def test_lightened_base_keeps_its_shape():
 def test_too_light_for_the_reference_is_refused():
     """Below the limbs' mass plus 5 % of the base the reference cannot be built: the error
     names controller.m[2] and the least mass; the emulated body itself is not refused."""
+    from app.model.emulated import check_reference_body
+
     cfg = _emulating(1.0)
     floor = reference_mass_floor_kg(cfg)
     assert floor == pytest.approx(4.62 - 0.95 * 3.0)
