@@ -17,7 +17,7 @@ from app.control.emulation import EmulationController
 from app.control.safety import SafetyInputs
 from app.control.schedule import Schedule
 from app.errors import EmulatorError
-from app.model.emulated import emulated_body
+from app.model.emulated import check_reference_body, emulated_body
 from app.model.start_pose import default_start
 from app.types.rig import Rig
 from app.types.telemetry import BodyTruth, CycleRecord, Event
@@ -88,13 +88,16 @@ class Session:
         self.recorder = recorder
         self.schedule = Schedule.from_config(cfg)
         self.body = emulated_body(cfg)
+        with_reference = cfg.experiment.reference and self.rig.simulated
+        if with_reference:
+            check_reference_body(cfg, self.body, " (or set experiment.reference: false)")
         self.controller = EmulationController(cfg)
         # The rig last: a hardware rig opens its arm session here, whose lease runs out
         # when the host goes quiet, so the slow construction (the compiled cycle, the
         # models) is done before it, not between its HELLO and the first cycle.
         self.rig = rig if rig is not None else make_rig(cfg)
         self.reference = None
-        if cfg.experiment.reference and self.rig.simulated:
+        if with_reference:
             from app.sim.reference import ReferenceWorld
 
             self.reference = ReferenceWorld(
