@@ -25,6 +25,10 @@ from app.types.telemetry import BodyTruth, CycleRecord, Event
 _ZERO7 = np.zeros(7)
 
 
+SIMULATED_RIGS = ("sim", "kinematic")
+"""The rigs :func:`make_rig` builds in simulation (the others drive devices)."""
+
+
 def make_rig(cfg: Config) -> Rig:
     """The rig the config asks for (sim by default)."""
     if cfg.rig == "sim":
@@ -88,7 +92,8 @@ class Session:
         self.recorder = recorder
         self.schedule = Schedule.from_config(cfg)
         self.body = emulated_body(cfg)
-        with_reference = cfg.experiment.reference and self.rig.simulated
+        simulated = rig.simulated if rig is not None else cfg.rig in SIMULATED_RIGS
+        with_reference = cfg.experiment.reference and simulated
         if with_reference:
             check_reference_body(cfg, self.body, " (or set experiment.reference: false)")
         self.controller = EmulationController(cfg)
