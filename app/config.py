@@ -348,6 +348,11 @@ class LimbConfig(_Model):
     ] = [5.0, 5.0, 5.0]
     """Torque limit of the limb servos per joint [N m] (assumption): the servo saturates
     there."""
+    gravity_compensation: bool = True
+    """On the testbed, ASTRO's limb servos add the torque that holds the limbs' own weight
+    in the lab's 1 g less the emulated gravity, from their joint angles and the robot's
+    attitude (app.sim.limb_gravity): the limbs hang as in the emulated gravity, as in the
+    reference world. False: they sag under 1 g (~1.4 deg at the hip pitch at rest)."""
 
     @model_validator(mode="after")
     def _limits_hold_rest(self) -> LimbConfig:
@@ -597,6 +602,10 @@ class ExperimentConfig(_Model):
     """Clearance between the lowest foot (or probe) and the surface at start [m]."""
     settle_s: Annotated[float, Field(ge=0.0, le=10.0)] = 0.3
     """Time the arm holds still before the experiment starts (tare happens here) [s]."""
+    launch_coast_s: Annotated[float, Field(ge=0.0, le=5.0)] = 0.25
+    """A moving start: time the launch holds the landing velocity after its 0.4 s ramp,
+    before eq. (1) takes over [s], so the arm's tracking transient (time constant
+    1 / arm.ik.position_gain_1_s, 50 ms) and the limbs' swing decay (app.control.schedule)."""
     landing_velocity_m_s: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     """Initial velocity toward the surface (straight down in W) [m/s]."""
     initial_twist_W: Twist6 = [0.0] * 6

@@ -81,6 +81,8 @@ robot:                        # ASTRO: mass and geometry are not published (assu
     joint_limits_deg: [[-60, 60], [-45, 110], [-10, 150]]  # yaw, pitch, knee (assumption)
     max_velocity_rad_s: [6.0, 6.0, 6.0]    # servo speed limit per joint (assumption)
     max_torque_Nm: [5.0, 5.0, 5.0]         # servo torque limit per joint (assumption)
+    gravity_compensation: true             # testbed: the servos hold the limbs' weight in 1 g
+                                           # less the emulated gravity (joint angles + attitude)
   probe_mass_kg: 2.0
   probe_radius_m: 0.03
 
@@ -148,6 +150,8 @@ experiment:
   duration_s: 5.0
   start_height_m: 0.3
   settle_s: 0.3
+  launch_coast_s: 0.25        # a moving start holds its velocity this long after the 0.4 s
+                              # ramp: the arm's tracking transient and the limbs' swing decay
   landing_velocity_m_s: 0.0
   initial_twist_W: [0, 0, 0, 0, 0, 0]
   pulse: null

@@ -41,6 +41,7 @@ from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
 from app.maths.rotations import quat_to_matrix
 from app.maths.se3 import SE3
 from app.model.astro import posture_com_shift_B, sagged_posture_rad
+from app.model.limb_gravity import limb_load_gravity_W
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
 from app.model.pa10 import PA10Kinematics
 from app.types.rig import ArmState, DriverHealth, WrenchSample
@@ -105,6 +106,7 @@ class EmulationController:
         self.payload = self.payload_model(cfg)
         self._com_rest_S = self.payload.com_S.copy()
         self._posture: np.ndarray | None = None
+        self._limb_gravity_W = limb_load_gravity_W(cfg)
         params = AdmittanceParams(
             m=np.asarray(cfg.controller.m, float),
             K=np.asarray(cfg.controller.K, float),
@@ -156,19 +158,22 @@ class EmulationController:
         plus the model's shift from the rest posture. Without it a moved limb leaves a
         weight torque in the wrench that tilts the emulated body.
 
-        The limbs do not reach their targets on the testbed: their servos sag under its
-        1 g, by a posture-dependent amount (:func:`~app.model.astro.sagged_posture_rad`, in
-        the gravity direction of the pose the arm holds). The CoM is taken at the sagged
-        posture; a CoM off vertically by delta leaves :math:`m_p g \delta \sin\theta` of
-        torque at tilt theta, a spring or an anti-spring on the emulated body's attitude.
-        A calibrated CoM already holds the sag at rest: only its change is added then.
+        The limbs sag on the testbed by a posture-dependent amount
+        (:func:`~app.model.astro.sagged_posture_rad`, in the gravity direction of the pose
+        the arm holds) under the gravity their servos leave them
+        (:func:`~app.model.limb_gravity.limb_load_gravity_W`: the emulated one with
+        ``robot.limbs.gravity_compensation``, else the lab's 1 g, ~1.5 deg at the hip
+        pitch). The CoM is taken at the sagged posture; a CoM off vertically by delta
+        leaves :math:`m_p g \delta \sin\theta` of torque at tilt theta, a spring or an
+        anti-spring on the emulated body's attitude. A calibrated CoM already holds the
+        sag at rest: only its change is added then.
         """
         q = np.asarray(q_limbs_rad, dtype=float)
         if self._posture is not None and np.array_equal(q, self._posture):
             return
         self._posture = q.copy()
         robot = self.cfg.robot
-        g_B = quat_to_matrix(self.virtual.state.quat_W).T @ G_W
+        g_B = quat_to_matrix(self.virtual.state.quat_W).T @ self._limb_gravity_W
         shift_B = posture_com_shift_B(robot, sagged_posture_rad(robot, q, g_B))
         if self.cfg.controller.compensation.payload_com_S_m is not None:
             rest = np.tile(np.radians(robot.limbs.posture_deg), robot.limbs.count)

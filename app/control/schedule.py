@@ -3,7 +3,12 @@ r"""An experiment as inputs over time: settle and tare, launch ramp, emulation, 
 Experiment time ``t`` is 0 when the emulation starts (the robot has its landing velocity);
 the settle and launch phases happen at negative times. The launch ramp brings the virtual
 body smoothly (cosine profile) from rest to the landing velocity, so no inertial force
-spike reaches eq. (1); it covers ``v0 * ramp_s / 2`` of travel.
+spike reaches eq. (1); it covers ``v0 * ramp_s / 2`` of travel. The launch then coasts at
+the landing velocity for ``experiment.launch_coast_s`` (``v0 * coast_s`` of travel) before
+eq. (1) takes over: the arm's tracking error and the limbs' swing from the ramp decay
+first. Handed over at the ramp's end, they were momentum the payload carried beyond the
+virtual body's: eq. (1) took it in through the sensor, and the soft landing's emulated
+body flew 0.24 mm/s faster than its initial velocity for the whole flight (9 ms early).
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ TARE_WINDOW_S = 0.1
 class Schedule:
     settle_s: float
     ramp_s: float
+    coast_s: float
+    """Time at the landing velocity between the ramp and the emulation [s]."""
     duration_s: float
     twist0_W: np.ndarray
     """(6,) initial twist of the emulated body at t = 0 [m/s, rad/s]."""
@@ -42,6 +49,7 @@ class Schedule:
         return cls(
             settle_s=ex.settle_s,
             ramp_s=0.4 if moving else 0.0,
+            coast_s=ex.launch_coast_s if moving else 0.0,
             duration_s=ex.duration_s,
             twist0_W=twist0,
             pulse_start_s=p.start_s if p else math.inf,
@@ -52,15 +60,20 @@ class Schedule:
     @property
     def t_begin(self) -> float:
         """Experiment time of the first cycle [s] (negative)."""
-        return -(self.settle_s + self.ramp_s)
+        return -(self.settle_s + self.launch_s)
+
+    @property
+    def launch_s(self) -> float:
+        """Length of the launch: ramp and coast [s]."""
+        return self.ramp_s + self.coast_s
 
     @property
     def launch_drop_m(self) -> np.ndarray:
-        """(3,) displacement of B during the launch ramp [m]."""
-        return self.twist0_W[:3] * self.ramp_s / 2.0
+        """(3,) displacement of B during the launch, ramp and coast [m]."""
+        return self.twist0_W[:3] * (self.ramp_s / 2.0 + self.coast_s)
 
     def phase(self, t: float) -> Phase:
-        if t < -self.ramp_s:
+        if t < -self.launch_s:
             return "settle"
         if t < 0.0:
             return "launch"
@@ -70,12 +83,13 @@ class Schedule:
 
     def in_tare_window(self, t: float) -> bool:
         """True during the still window at the end of settling."""
-        end = -self.ramp_s
+        end = -self.launch_s
         return end - TARE_WINDOW_S <= t < end
 
     def launch_twist(self, t: float) -> np.ndarray:
-        """Prescribed twist during the launch ramp (cosine from 0 to twist0)."""
-        s = (t + self.ramp_s) / self.ramp_s if self.ramp_s > 0 else 1.0
+        """Prescribed twist during the launch: the ramp (cosine from 0 to twist0), then
+        twist0 through the coast."""
+        s = (t + self.launch_s) / self.ramp_s if self.ramp_s > 0 else 1.0
         s = min(max(s, 0.0), 1.0)
         return self.twist0_W * 0.5 * (1.0 - math.cos(math.pi * s))
 

@@ -231,30 +231,53 @@ def limb_gravity_torques(
 
     :math:`Q_j = a_j \cdot \sum_{k \ge j} (c_k - p_j) \times m_k g` over the links k the
     joint carries (axis :math:`a_j` through :math:`p_j`: yaw about z_B at the hip, pitch and
-    knee about :math:`w = R_z(a) e_y`; link coms as in :func:`limb_links_moment_B`)."""
-    limbs = robot_cfg.limbs
-    n = limbs.count
-    q = np.asarray(q_limbs_rad, dtype=float).reshape(n, 3)
-    phi = 2.0 * np.pi * np.arange(n) / n
-    a = phi + q[:, 0]
-    u = np.column_stack([np.cos(a), np.sin(a), np.zeros(n)])
-    w = np.column_stack([-np.sin(a), np.cos(a), np.zeros(n)])
+    knee about :math:`w = R_z(a) e_y`; link coms as in :func:`limb_links_moment_B`). With
+    :math:`a = \phi_i + q_0`, :math:`g_r = g_x \cos a + g_y \sin a` (gravity along the
+    limb's vertical plane), the links' first moments about the pitch joint
+    :math:`\alpha = m_1 L_1/2 + m_2 L_1`, about the knee :math:`\beta = m_2 L_2/2`, and
+    :math:`\gamma = m_0 L_0/2 + (m_1 + m_2) L_0` about the hip along the yaw link, the
+    horizontal and vertical reaches :math:`\rho = \alpha c_1 + \beta c_{12}`,
+    :math:`\zeta = -(\alpha s_1 + \beta s_{12})` (:math:`c_1 = \cos q_1`,
+    :math:`c_{12} = \cos(q_1 + q_2)`, ...):
 
-    def e(theta: np.ndarray) -> np.ndarray:
-        return np.column_stack([u[:, :2] * np.cos(theta)[:, None], -np.sin(theta)])
+    .. math::
+       Q_{yaw} = (\gamma + \rho)(g_y \cos a - g_x \sin a), \quad
+       Q_{pitch} = \zeta g_r - \rho g_z, \quad
+       Q_{knee} = -\beta (s_{12} g_r + c_{12} g_z)
 
-    l0, l1, l2 = limbs.link_lengths_m
-    m0, m1, m2 = limbs.link_masses_kg
-    g = np.asarray(g_B, dtype=float).reshape(3)
-    e1, e2 = e(q[:, 1]), e(q[:, 1] + q[:, 2])
-    # link coms relative to the hip, the pitch joint and the knee
-    c0_hip = u * (l0 / 2)
-    c1_p, c2_p = e1 * (l1 / 2), e1 * l1 + e2 * (l2 / 2)
-    c2_k = e2 * (l2 / 2)
-    yaw = np.cross(m0 * c0_hip + m1 * (u * l0 + c1_p) + m2 * (u * l0 + c2_p), g)[:, 2]
-    pitch = np.einsum("ij,ij->i", w, np.cross(m1 * c1_p + m2 * c2_p, g))
-    knee = np.einsum("ij,ij->i", w, np.cross(m2 * c2_k, g))
-    return np.column_stack([yaw, pitch, knee]).reshape(-1)
+    (closed form of the cross products, a few array operations: the testbed's limb servos
+    evaluate it every control cycle, :mod:`app.sim.limb_gravity`)."""
+    return LimbGravity(robot_cfg).torques(q_limbs_rad, g_B)
+
+
+class LimbGravity:
+    """:func:`limb_gravity_torques` with the limb constants computed once (per cycle use)."""
+
+    def __init__(self, robot_cfg: RobotConfig) -> None:
+        limbs = robot_cfg.limbs
+        self.n = limbs.count
+        l0, l1, l2 = limbs.link_lengths_m
+        m0, m1, m2 = limbs.link_masses_kg
+        self.alpha, self.beta = m1 * l1 / 2 + m2 * l1, m2 * l2 / 2
+        self.gamma = m0 * l0 / 2 + (m1 + m2) * l0
+        self.phi = 2.0 * np.pi * np.arange(self.n) / self.n
+
+    def torques(self, q_limbs_rad: np.ndarray, g_B: np.ndarray) -> np.ndarray:
+        """(3 n,) [N m] at q_limbs_rad (3 n,) [rad] in gravity g_B (3,) [m/s^2] in B."""
+        q = np.asarray(q_limbs_rad, dtype=float).reshape(self.n, 3)
+        gx, gy, gz = (float(x) for x in np.asarray(g_B, dtype=float).reshape(3))
+        alpha, beta = self.alpha, self.beta
+        a = self.phi + q[:, 0]
+        ca, sa = np.cos(a), np.sin(a)
+        q12 = q[:, 1] + q[:, 2]
+        c1, s1, c12, s12 = np.cos(q[:, 1]), np.sin(q[:, 1]), np.cos(q12), np.sin(q12)
+        g_r = gx * ca + gy * sa
+        rho = alpha * c1 + beta * c12
+        out = np.empty((self.n, 3))
+        out[:, 0] = (self.gamma + rho) * (gy * ca - gx * sa)
+        out[:, 1] = -(alpha * s1 + beta * s12) * g_r - rho * gz
+        out[:, 2] = -beta * (s12 * g_r + c12 * gz)
+        return out.reshape(-1)
 
 
 def sagged_posture_rad(

@@ -32,7 +32,8 @@ from app.maths.se3 import SE3
 from app.model import mjcf
 from app.model.start_pose import default_start
 from app.sim.arm_interface import ArmInterface
-from app.sim.reference import RobotIds, apply_wrench_at_origin, read_body_truth, set_limb_targets
+from app.sim.limb_gravity import LimbGravityCompensation
+from app.sim.reference import RobotIds, apply_wrench_at_origin, read_body_truth
 from app.sim.sensor_model import SensorModel
 from app.types.rig import ArmState, DriverHealth, RigTruth, WrenchSample
 
@@ -158,6 +159,10 @@ class SimRig:
         self.arm_qpos = np.array([m.jnt_qposadr[j] for j in joints])
         self.arm_dofs = np.array([m.jnt_dofadr[j] for j in joints])
         self.ids = RobotIds.of(m, cfg)
+        self._limb_gravity = LimbGravityCompensation.of(m, self.ids, cfg)
+        """The limb servos' gravity feed-forward (app.sim.limb_gravity; None: off)."""
+        self._limb_u = np.zeros(self.ids.limb_servos.size)
+        """The limb servos' controls for their targets (offsets from the rest posture)."""
         act_ids = [m.actuator(f"arm_servo_p{j + 1}").id for j in range(7)]
         self._act_adr = np.array([m.actuator_actadr[a] for a in act_ids])
         self._kp = np.array([m.actuator_gainprm[a, 0] for a in act_ids])
@@ -196,8 +201,11 @@ class SimRig:
         m, d = self.model, self.data
         push = bool(self._wrench_ext_W.any())
         sens, idx, total = self._sensordata, self._sens_idx, self._wrench_sum
+        limb_gravity, servos = self._limb_gravity, self.ids.limb_servos
         for _ in range(n):
             self.set_servo(self.arm.next_applied())
+            if limb_gravity is not None:
+                self._ctrl[servos] = limb_gravity.controls(self._limb_u, d)
             total[:] = 0.0
             for _ in range(self.substeps):
                 if push:
@@ -261,8 +269,18 @@ class SimRig:
 
     def set_limb_targets(self, q_rad: np.ndarray) -> bool:
         """ASTRO's limb servo targets (3 n_limbs,) [rad], held until changed (False: the
-        probe has no limbs)."""
-        return set_limb_targets(self.model, self.data, self.ids, q_rad)
+        probe has no limbs); the gravity feed-forward is added every cycle."""
+        if self.ids.limb_servos.size == 0:
+            return False
+        self._limb_u = self.ids.limb_controls(self.model, q_rad)
+        self._apply_limb_controls()
+        return True
+
+    def _apply_limb_controls(self) -> None:
+        """The limb servos' controls now: the targets' plus the gravity feed-forward."""
+        lg, servos = self._limb_gravity, self.ids.limb_servos
+        u = self._limb_u if lg is None else lg.controls(self._limb_u, self.data)
+        self._ctrl[servos] = u
 
     def _apply_external(self) -> None:
         apply_wrench_at_origin(self.data, self._base, self._wrench_ext_W)
@@ -309,20 +327,27 @@ class SimRig:
             ) from exc
 
     def _settle_limbs(self) -> None:
-        """Limb joints at their servos' static equilibrium under 1 g: q = q_ref - g(q) / k
-        (targets q_ref at the rest posture, the servo stiffness k)."""
+        """Limb joints at their servos' static equilibrium under 1 g, targets at the rest
+        posture q_ref: q = q_ref + (tau(q) - g(q)) / k (servo stiffness k, the gravity
+        feed-forward tau, zero when off: q = q_ref - g(q) / k)."""
         m, d = self.model, self.data
         dofs, qadr, servos = self.ids.limb_dofs, self.ids.limb_qpos, self.ids.limb_servos
+        self._limb_u = np.zeros(servos.size)
         if dofs.size == 0:
             return
         d.ctrl[servos] = 0.0
         k = m.actuator_gainprm[servos, 0]
         stiff = k > 0
-        q_ref = m.actuator_biasprm[servos, 0] / np.where(stiff, k, 1.0)
+        k_safe = np.where(stiff, k, 1.0)
+        q_ref = m.actuator_biasprm[servos, 0] / k_safe
+        lg = self._limb_gravity
         for _ in range(30):
             mujoco.mj_forward(m, d)
-            q_new = q_ref - d.qfrc_bias[dofs] / np.where(stiff, k, 1.0)
+            tau = -d.qfrc_bias[dofs] + (lg.torques(d) if lg is not None else 0.0)
+            q_new = q_ref + tau / k_safe
             d.qpos[qadr[stiff]] = q_new[stiff]
+        mujoco.mj_forward(m, d)
+        self._apply_limb_controls()
 
     def _preload_servo(self) -> None:
         """Integrated setpoints offset by tau / kp so the servos hold the payload still."""

@@ -132,14 +132,19 @@ def test_preview_does_not_touch_a_rig():
 
 @pytest.mark.parametrize("plan_name", ["hop", "soft_landing"])
 def test_testbed_start_is_corrected_for_the_limbs_sag(plan_name: str):
-    """The limbs sag under 1 g on the testbed (below the rest posture the start height is
-    measured on); the emulation's start height is raised by that sag, so the lowest foot
-    starts at the plan's clearance (hop: touching) as in the reference world."""
+    """Without the servos' gravity compensation the limbs sag under 1 g on the testbed
+    (below the rest posture the start height is measured on); the emulation's start height
+    is raised by that sag, so the lowest foot starts at the plan's clearance (hop:
+    touching) as in the reference world. With it (the default) they sag by the emulated
+    gravity's share only: under 10 um (Eros: 1.4 um)."""
     from app.experiments.preview import emulation_config, plan_config, sagged_clearance_m
 
     plan = load_plan(plan_name, CFG)
-    cfg = plan_config(plan, CFG)
-    assert sagged_clearance_m(SimRig(cfg), cfg) < plan.approach.clearance_m - 1e-3
-    fixed = emulation_config(plan, cfg)
-    gap = sagged_clearance_m(SimRig(fixed), fixed)
-    assert gap == pytest.approx(plan.approach.clearance_m, abs=1e-9)
+    off = with_values(CFG, {"robot.limbs.gravity_compensation": False})
+    for base, sag_min, sag_max in ((off, 1e-3, 1e-2), (CFG, 0.0, 1e-5)):
+        cfg = plan_config(plan, base)
+        sag = plan.approach.clearance_m - sagged_clearance_m(SimRig(cfg), cfg)
+        assert sag_min <= sag < sag_max
+        fixed = emulation_config(plan, cfg)
+        gap = sagged_clearance_m(SimRig(fixed), fixed)
+        assert gap == pytest.approx(plan.approach.clearance_m, abs=1e-9)
