@@ -6,9 +6,10 @@ body smoothly (cosine profile) from rest to the landing velocity, so no inertial
 spike reaches eq. (1); it covers ``v0 * ramp_s / 2`` of travel. The launch then coasts at
 the landing velocity for ``experiment.launch_coast_s`` (``v0 * coast_s`` of travel) before
 eq. (1) takes over: the arm's tracking error and the limbs' swing from the ramp decay
-first. Handed over at the ramp's end, they were momentum the payload carried beyond the
-virtual body's: eq. (1) took it in through the sensor, and the soft landing's emulated
-body flew 0.24 mm/s faster than its initial velocity for the whole flight (9 ms early).
+first. Handed over at the ramp's end, B was 0.23 mm/s ahead of the virtual body (the arm
+catching up the ramp's tracking lag), momentum eq. (1) took in through the sensor: the soft
+landing's emulated body flew ~0.12 mm/s fast for the whole flight (~5 ms early;
+tests/experiments/test_launch_handover.py).
 """
 
 from __future__ import annotations

@@ -95,6 +95,7 @@ class PlanModel(_Model):
     attach_tolerance_m: Annotated[float, Field(gt=0.0, le=1.0)] = 0.005
     max_contact_force_N: Annotated[float, Field(gt=0.0, le=1e5)] = 100.0
     max_tilt_deg: Annotated[float, Field(gt=0.0, le=180.0)] = 30.0
+    delay_compensation: Literal["off", "lead", "predictor", "passivity"] | None = None
     approach: ApproachModel = ApproachModel()
     steps: Annotated[list[StepModel], Field(max_length=MAX_STEPS)] = []
 
@@ -255,6 +256,7 @@ def plan_from_data(data: Any, cfg: Config, source: str = "plan") -> Plan:
         attach_tolerance_m=m.attach_tolerance_m,
         max_contact_force_N=m.max_contact_force_N,
         max_tilt_deg=m.max_tilt_deg,
+        delay_compensation=m.delay_compensation,
     )
 
 

@@ -40,11 +40,16 @@ TRAJECTORY_DT_S = 0.01
 
 def plan_config(plan: Plan, cfg: Config) -> Config:
     """The configuration a plan runs in: its asteroid's gravity, its horizon, its approach
-    (start clearance, initial twist), free-running, on the simulated testbed."""
+    (start clearance, initial twist), its delay compensation (when it names one),
+    free-running, on the simulated testbed."""
     a = plan.approach
+    own = {} if plan.delay_compensation is None else {
+        "controller.delay_compensation.mode": plan.delay_compensation
+    }  # fmt: skip
     return with_values(
         cfg,
         {
+            **own,
             "rig": "sim",
             "loop.pacing": "free",
             "controller.gravity.preset": plan.asteroid,

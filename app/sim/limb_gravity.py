@@ -13,12 +13,20 @@ stiffness gets none). With :math:`\tau` from the measured q, the static equilibr
 :math:`k(q_t - q) + Q(q) + \tau(q) = 0` is :math:`q = q_t`, and gravity's stiffness
 :math:`\partial Q/\partial q` is cancelled too: the limbs answer a contact with k alone, as
 in the emulated world. The offset is held over the cycle's physics steps (zero-order hold).
+
+Per cycle it runs as one compiled function (:func:`_controls`, numba, like
+:mod:`app.sim.sensor_model`), pinned to the numpy model to 1e-12
+(tests/sim/test_limb_gravity.py); the numpy form cost ~80 us a cycle, as much as the
+physics steps.
 """
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
+from numba import njit
 
 from app.config import Config
 from app.model.astro import LimbGravity
@@ -33,10 +41,14 @@ class LimbGravityCompensation:
         a = ids.limb_servos
         k = model.actuator_gainprm[a, 0]
         self.inv_k = np.where(k > 0.0, 1.0 / np.where(k > 0.0, k, 1.0), 0.0)
-        self.lo, self.hi = model.actuator_ctrlrange[a, 0].copy(), model.actuator_ctrlrange[a, 1]
+        self.lo = model.actuator_ctrlrange[a, 0].copy()
+        self.hi = model.actuator_ctrlrange[a, 1].copy()
         self.g_W = servo_gravity_W(cfg)
         self.gravity = LimbGravity(cfg.robot)
-        self._qpos, self._base = ids.limb_qpos, ids.base_body
+        g = self.gravity
+        self._consts = np.array([g.alpha, g.beta, g.gamma])
+        self._qpos, self._base, self._servos = ids.limb_qpos, ids.base_body, a
+        load_kernel()
 
     @classmethod
     def of(
@@ -48,12 +60,82 @@ class LimbGravityCompensation:
         return cls(model, ids, cfg)
 
     def torques(self, data: mujoco.MjData) -> np.ndarray:
-        """(3 n,) feed-forward torques [N m] at the state in data (joint angles, attitude)."""
+        """(3 n,) feed-forward torques [N m] at the state in data (joint angles, attitude):
+        the numpy model, the specification of :meth:`controls`."""
         R_W_B = data.xmat[self._base].reshape(3, 3)
         return -self.gravity.torques(data.qpos[self._qpos], R_W_B.T @ self.g_W)
 
     def controls(self, u_target: np.ndarray, data: mujoco.MjData) -> np.ndarray:
         """Servo controls (3 n,) [rad]: the targets' offsets u_target plus tau / k, within
         the joint range."""
-        u = u_target + self.torques(data) * self.inv_k
-        return np.minimum(np.maximum(u, self.lo), self.hi)
+        out = np.empty(len(u_target))
+        self._kernel(u_target, data, out, np.arange(len(u_target)))
+        return out
+
+    def apply(self, u_target: np.ndarray, data: mujoco.MjData) -> None:
+        """Write :meth:`controls` into data.ctrl (no temporaries: once per control cycle)."""
+        self._kernel(u_target, data, data.ctrl, self._servos)
+
+    def _kernel(
+        self, u_target: np.ndarray, data: mujoco.MjData, out: np.ndarray, idx: np.ndarray
+    ) -> None:
+        _controls(
+            u_target, data.qpos, self._qpos, data.xmat, self._base, self.g_W,
+            self.gravity.phi, self._consts, self.inv_k, self.lo, self.hi, out, idx,
+        )  # fmt: skip
+
+
+_loaded = False
+
+
+def load_kernel() -> None:
+    """Load (or compile) the kernel once per process, before any cycle needs it."""
+    global _loaded
+    if not _loaded:
+        z3, i3 = np.zeros(3), np.arange(3)
+        eye = np.eye(3).reshape(1, 9)
+        _controls(z3, z3, i3, eye, 0, z3, np.zeros(1), z3, z3, z3, z3, np.zeros(3), i3)
+        _loaded = True
+
+
+@njit(cache=True, error_model="numpy")
+def _controls(
+    u_target: np.ndarray,
+    qpos: np.ndarray,
+    qadr: np.ndarray,
+    xmat_all: np.ndarray,
+    base: int,
+    g_W: np.ndarray,
+    phi: np.ndarray,
+    consts: np.ndarray,
+    inv_k: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    out: np.ndarray,
+    idx: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:meth:`LimbGravityCompensation.controls` into out[idx] (3 n,): the limb angles
+    qpos[qadr], g_B = R^T g_W (R_W_B = xmat_all[base], row-major), the torques of
+    :meth:`app.model.astro.LimbGravity.torques` negated, over k, added to u_target, clipped
+    to [lo, hi]. consts: alpha, beta, gamma."""
+    xmat = xmat_all[base]
+    gx = xmat[0] * g_W[0] + xmat[3] * g_W[1] + xmat[6] * g_W[2]
+    gy = xmat[1] * g_W[0] + xmat[4] * g_W[1] + xmat[7] * g_W[2]
+    gz = xmat[2] * g_W[0] + xmat[5] * g_W[1] + xmat[8] * g_W[2]
+    alpha, beta, gamma = consts[0], consts[1], consts[2]
+    for i in range(phi.shape[0]):
+        a = phi[i] + qpos[qadr[3 * i]]
+        ca, sa = math.cos(a), math.sin(a)
+        q1 = qpos[qadr[3 * i + 1]]
+        q12 = q1 + qpos[qadr[3 * i + 2]]
+        c1, s1, c12, s12 = math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12)
+        g_r = gx * ca + gy * sa
+        rho = alpha * c1 + beta * c12
+        tau = (
+            -(gamma + rho) * (gy * ca - gx * sa),
+            (alpha * s1 + beta * s12) * g_r + rho * gz,
+            beta * (s12 * g_r + c12 * gz),
+        )
+        for j in range(3):
+            k = 3 * i + j
+            out[idx[k]] = min(max(u_target[k] + tau[j] * inv_k[k], lo[k]), hi[k])

@@ -201,11 +201,11 @@ class SimRig:
         m, d = self.model, self.data
         push = bool(self._wrench_ext_W.any())
         sens, idx, total = self._sensordata, self._sens_idx, self._wrench_sum
-        limb_gravity, servos = self._limb_gravity, self.ids.limb_servos
+        limb_gravity = self._limb_gravity
         for _ in range(n):
             self.set_servo(self.arm.next_applied())
             if limb_gravity is not None:
-                self._ctrl[servos] = limb_gravity.controls(self._limb_u, d)
+                limb_gravity.apply(self._limb_u, d)
             total[:] = 0.0
             for _ in range(self.substeps):
                 if push:

@@ -79,6 +79,10 @@ class Plan:
     """Largest total table contact force the preview accepts [N]."""
     max_tilt_deg: float = 30.0
     """Largest tilt of B from its start attitude the preview accepts [deg]."""
+    delay_compensation: str | None = None
+    """The testbed's loop-delay compensation while the plan runs
+    (``controller.delay_compensation.mode``: off, lead, predictor, passivity); None: the
+    configuration's. A landing takes the landing presets' ``predictor``."""
 
     @property
     def steps_end_s(self) -> float:

@@ -94,6 +94,7 @@ def test_steps_follow_each_other_and_hold():
         ({"approach": {"velocity_m_s": [0, 0, ".nan"]}}, r"approach\.velocity_m_s\[2\]"),
         ({"tilt": 3}, r"tilt: unknown key"),
         ({"horizon_s": 0.5}, r"horizon_s: 0.5 s ends before the steps"),
+        ({"delay_compensation": "smith"}, r"delay_compensation: "),
     ],
 )
 def test_errors_name_the_file_and_the_yaml_path(tmp_path: Path, change: dict, match: str):
@@ -105,6 +106,19 @@ def test_errors_name_the_file_and_the_yaml_path(tmp_path: Path, change: dict, ma
     with pytest.raises(ConfigError, match=match) as err:
         load_plan(p, CFG)
     assert str(err.value).startswith(str(p))
+
+
+def test_a_plan_names_its_delay_compensation():
+    """A plan's delay_compensation is the testbed's controller.delay_compensation.mode while
+    it runs (the soft landing: the landing presets' predictor); without one the config's."""
+    from app.experiments.preview import plan_config
+
+    soft = load_plan("soft_landing", CFG)
+    assert soft.delay_compensation == "predictor"
+    assert plan_config(soft, CFG).controller.delay_compensation.mode == "predictor"
+    plain = plan_from_data(GOOD, CFG)
+    assert plain.delay_compensation is None
+    assert plan_config(plain, CFG).controller.delay_compensation.mode == "lead"
 
 
 def test_joint_limit_and_speed_limit(tmp_path: Path):

@@ -111,6 +111,7 @@ def test_preview_does_not_touch_a_rig():
     live.start()
     live.advance(0.01)
     before = (live.data.time, live.data.qpos.copy(), live.cycle)
+    limb_ctrl = live.data.ctrl[live.ids.limb_servos].copy()  # rest targets + gravity feed-forward
     plan = plan_from_data(
         {"name": "short", "asteroid": "eros", "horizon_s": 0.3,
          "steps": [{"posture": "crouch", "duration_s": 0.2}]},
@@ -125,7 +126,7 @@ def test_preview_does_not_touch_a_rig():
         tcp.accept()
     assert (live.data.time, live.cycle) == (before[0], before[2])
     np.testing.assert_array_equal(live.data.qpos, before[1])
-    assert live.data.ctrl[live.ids.limb_servos].tolist() == [0.0] * 18
+    np.testing.assert_array_equal(live.data.ctrl[live.ids.limb_servos], limb_ctrl)
     for s in (udp_ft, udp_arm, tcp):
         s.close()
 

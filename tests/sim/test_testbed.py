@@ -119,9 +119,9 @@ def test_external_push_reaches_the_sensor(rig):
 
 
 def test_feet_pressed_on_table_share_the_weight_with_the_sensor(rig):
-    """B held 2 mm too low: feet push up and sensor force + foot forces = weight (statics)."""
+    """B held 4 mm too low: feet push up and sensor force + foot forces = weight (statics)."""
     cfg = rig.cfg
-    p = default_start(cfg) - np.array([0.0, 0.0, cfg.experiment.start_height_m + 0.002])
+    p = default_start(cfg) - np.array([0.0, 0.0, cfg.experiment.start_height_m + 0.004])
     rig.reset(p)
     rig.advance(0.3)
     truth = rig.truth().robot
@@ -209,9 +209,10 @@ def test_command_latency_and_immediate_stop():
         applied.append(rig.data.ctrl[rig._ctrl_v].copy())
     np.testing.assert_array_equal(np.array(applied)[:, 0], [0, 0, 0, 0.01, 0.01])
     rig.arm.stop()
-    np.testing.assert_array_equal(rig.data.ctrl, 0.0)
+    arm = np.r_[rig._ctrl_v, rig._ctrl_p]  # the limb servos hold their gravity feed-forward
+    np.testing.assert_array_equal(rig.data.ctrl[arm], 0.0)
     rig.advance(cfg.loop.dt)
-    np.testing.assert_array_equal(rig.data.ctrl, 0.0)
+    np.testing.assert_array_equal(rig.data.ctrl[arm], 0.0)
 
 
 def test_advance_returns_time_and_counts_samples(rig):

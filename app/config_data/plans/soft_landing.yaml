@@ -5,6 +5,8 @@ name: soft_landing
 description: Approach at 3 cm/s, crouch before touchdown, hold the crouch after landing.
 asteroid: eros
 horizon_s: 10.0
+delay_compensation: predictor   # as the landing presets: the contact force predicted over the
+                                # sensor delay (with `lead` the rebound is ~6 % livelier)
 target_radius_m: 0.25
 approach:
   velocity_m_s: [0.0, 0.0, -0.03]
