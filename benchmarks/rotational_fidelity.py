@@ -8,14 +8,16 @@ Run: python benchmarks/rotational_fidelity.py [--set KEY=VALUE ...] [--processes
 What limits it (measured with this script and --set; spin error of the probe on 15 deg /
 ASTRO with 0.05 m/s lateral approach): the mount frame (R_F_B was Rx(pi) in the controller,
 Ry(pi) in the plant) changed nothing (diagonal virtual inertia, payload CoM on B's z axis);
-neither sensor delay and command latency 0 (+24 %), nor arm.ik.velocity_lead_s = 0
-(ASTRO +25 %), nor a 60 Hz servo (ASTRO +22 %) remove it. Holding ASTRO's limb posture
-against 1 g (the limbs sag 1.4 deg at the hip in the testbed, not in the reference) takes
-ASTRO from +21 % to +15 %, the rigid probe keeps +25 %. The contact itself differs: on the
-probe the emulated tip takes +7 % tangential and +10 % angular impulse about B for the same
-normal impulse (+2.6 %), the stick transient seeing the arm's real inertia and servo rather
-than the free body's; the rest of the excess grows with the virtual rotational inertia on
-the probe (m_rot = 5 kg m^2: +87 %) but shrinks on ASTRO (+6 %): not yet explained.
+neither sensor delay and command latency 0 (+24 %), nor arm.ik.velocity_lead_s = 0 (ASTRO
++25 %), nor a 60 Hz servo (ASTRO +22 %) remove it. Holding ASTRO's limb posture against 1 g
+(the limbs sagged 1.4 deg at the hip in the testbed, not in the reference; the servos'
+gravity compensation, robot.limbs.gravity_compensation, is now the default) took ASTRO from
++21 % to +15 % (measured before it was), the rigid probe keeps +25 %. The contact itself
+differs: on the probe the emulated tip takes +7 % tangential and +10 % angular impulse
+about B for the same normal impulse (+2.6 %), the stick transient seeing the arm's real
+inertia and servo rather than the free body's; the rest of the excess grows with the
+virtual rotational inertia on the probe (m_rot = 5 kg m^2: +87 %) but shrinks on ASTRO (+6
+%): not yet explained.
 """
 
 from __future__ import annotations

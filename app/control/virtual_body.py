@@ -39,11 +39,12 @@ term of its own; it reaches eq. (1) through the sensor. With inertial compensati
 in free flight, :math:`\Delta p_B = -(m_p/M) \Delta c` (momentum conservation). What this
 needs of the plant is a sensor whose samples carry the impulse the limbs really exchanged:
 the simulated testbed reports each cycle's mean (:mod:`app.sim.testbed`), and a real
-sensor's anti-aliasing filter does the same. What it does not give: the testbed's limbs
-sag under 1 g by a posture-dependent amount (:func:`app.model.astro.sagged_posture_rad`),
-which moves the feet relative to B (a geometric offset, not a momentum error) and the
-CoM the weight compensation must use
-(:meth:`app.control.emulation.EmulationController.set_limb_posture`).
+sensor's anti-aliasing filter does the same. What it does not give: limbs that sag under
+the testbed's 1 g by a posture-dependent amount (:func:`app.model.astro.sagged_posture_rad`)
+have their feet moved relative to B (a geometric offset, not a momentum error) and the
+CoM the weight compensation must use moved
+(:meth:`app.control.emulation.EmulationController.set_limb_posture`); ASTRO's servos cancel
+that sag by default (:mod:`app.sim.limb_gravity`, ``robot.limbs.gravity_compensation``).
 """
 
 from __future__ import annotations

@@ -125,8 +125,9 @@ def predict_reference(plan: Plan, cfg: Config) -> WorldRun:
 
 def sagged_clearance_m(rig: SimRig, cfg: Config) -> float:
     """Gap between the lowest foot and the table top along its normal once the testbed has
-    placed B at the configured start and the limbs hang under 1 g [m] (the start height is
-    measured on the rest posture; the limbs sag below it)."""
+    placed B at the configured start and the limbs hang in its 1 g [m] (the start height is
+    measured on the rest posture; the limbs sag below it by the gravity their servos leave
+    them, app.model.limb_gravity: micrometres with the compensation, millimetres without)."""
     rig.reset(default_start(cfg))
     normal = rot_y(np.radians(cfg.surface.tilt_deg))[:, 2]
     s = cfg.surface
@@ -136,7 +137,7 @@ def sagged_clearance_m(rig: SimRig, cfg: Config) -> float:
 
 
 def emulation_config(plan: Plan, cfg: Config) -> Config:
-    """The plan's config with the start height corrected for the limbs' 1 g sag, so the
+    """The plan's config with the start height corrected for the limbs' sag, so the
     feet start at the plan's clearance (resting: touching, unloaded, when the sensor is
     tared) on the testbed as in the reference world."""
     if cfg.robot.payload != "astro":

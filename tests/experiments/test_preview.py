@@ -60,13 +60,29 @@ def test_departure_speed_is_the_momentum_the_push_gives():
 @pytest.mark.slow
 def test_soft_landing_is_a_go_in_both_worlds():
     """The soft landing on Eros passes every check in the reference world and on the
-    simulated testbed; both predict the touchdown within 0.1 s of each other."""
+    simulated testbed; the testbed's touchdown is within 20 ms of the free-floating world's
+    and its base velocity after touchdown within 5 % (issue 13's aims: +3 ms and 3.5 %
+    measured; -27 ms and 5.7 % while the limbs sagged under 1 g and the launch handed its
+    tracking transient to eq. (1); 6.5 % with the `lead` delay compensation). A lab
+    execution is this emulation preview bit for bit (tests/experiments/test_execute.py)."""
+    from app.analysis.plan_compare import Track, compare
+
     r = preview_plan(load_plan("soft_landing", CFG), CFG)
     failed = [(c.world, c.name, c.reason) for c in r.checks if not c.passed]
     assert r.verdict == "go", failed
-    ref, emu = r.predicted["reference"].events, r.predicted["emulation"].events
-    assert ref.touchdown_s is not None and emu.touchdown_s is not None
-    assert abs(ref.touchdown_s - emu.touchdown_s) < 0.1
+    ref, emu = r.predicted["reference"], r.predicted["emulation"]
+    assert ref.events.touchdown_s is not None and emu.events.touchdown_s is not None
+    c = compare(
+        Track.of(ref.trajectory),
+        Track.of(emu.trajectory),
+        (ref.events.touchdown_s, ref.events.liftoff_s),
+        (emu.events.touchdown_s, emu.events.liftoff_s),
+        "reference",
+    )
+    assert c.touchdown.error_s is not None and abs(c.touchdown.error_s) <= 0.020
+    vat = c.velocity_after_touchdown
+    assert vat.rule == "at lift-off" and vat.relative_error is not None
+    assert vat.relative_error < 0.05
     names = {c.name for c in r.checks if c.world == "emulation"}
     assert {"testbed safety", "arm joint limits", "arm workspace", "F/T range"} <= names
 
