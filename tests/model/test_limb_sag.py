@@ -123,35 +123,19 @@ def test_compensation_leaves_the_emulated_gravity_on_the_limbs():
     assert ratio == pytest.approx(6e-3 / 9.80665, rel=0.02)
 
 
-def test_compensated_com_is_the_sagged_payloads():
+@pytest.mark.parametrize("cfg", [CFG, COMP], ids=["sagging", "compensated"])
+def test_compensated_com_is_the_sagged_payloads(cfg: Config):
     """After set_limb_posture(crouch), the controller's payload CoM in S is the testbed's
-    true payload CoM with the limbs settled in the crouch under 1 g (to 2 um; at the commanded
-    crouch, no sag, it is 0.57 mm off along z_S)."""
-    rig = SimRig(CFG)
-    rig.reset(default_start(CFG))
-    rig.set_limb_targets(CROUCH)
-    rig.advance(3.0)
+    true payload CoM with the limbs settled in the crouch (to 2 um): under 1 g without the
+    servos' gravity compensation (at the commanded crouch, no sag, it is 0.57 mm off along
+    z_S), at the (barely sagged) commanded crouch with it."""
+    rig, _ = _settled(cfg, CROUCH)
     m, d = rig.model, rig.data
     mujoco.mj_forward(m, d)
     site = m.site("ft_site").id
     R, p = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
     com_S_true = R.T @ (d.subtree_com[rig.ids.base_body] - p)
-    ctl = EmulationController(CFG)
-    ctl.hold(rig.arm.read().q_rad)
-    ctl.set_limb_posture(CROUCH)
-    np.testing.assert_allclose(ctl.payload.com_S, com_S_true, atol=2e-6)
-
-
-def test_compensated_com_is_the_payloads_with_gravity_compensation():
-    """With the servos' compensation the controller takes the CoM at the (barely sagged)
-    commanded crouch: the testbed's true payload CoM in S to 2 um."""
-    rig, _ = _settled(COMP, CROUCH)
-    m, d = rig.model, rig.data
-    mujoco.mj_forward(m, d)
-    site = m.site("ft_site").id
-    R, p = d.site_xmat[site].reshape(3, 3), d.site_xpos[site]
-    com_S_true = R.T @ (d.subtree_com[rig.ids.base_body] - p)
-    ctl = EmulationController(COMP)
+    ctl = EmulationController(cfg)
     ctl.hold(rig.arm.read().q_rad)
     ctl.set_limb_posture(CROUCH)
     np.testing.assert_allclose(ctl.payload.com_S, com_S_true, atol=2e-6)
