@@ -33,6 +33,10 @@ class ExperimentConfig(_Model):
     """Clearance between the lowest foot (or probe) and the surface at start [m]."""
     settle_s: Annotated[float, Field(ge=0.0, le=10.0)] = 0.3
     """Time the arm holds still before the experiment starts (tare happens here) [s]."""
+    launch_coast_s: Annotated[float, Field(ge=0.0, le=5.0)] = 0.25
+    """A moving start: time the launch holds the landing velocity after its 0.4 s ramp,
+    before eq. (1) takes over [s], so the arm's tracking transient (time constant
+    1 / arm.ik.position_gain_1_s, 50 ms) and the limbs' swing decay (app.control.schedule)."""
     landing_velocity_m_s: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     """Initial velocity toward the surface (straight down in W) [m/s]."""
     initial_twist_W: Twist6 = [0.0] * 6

@@ -68,6 +68,11 @@ class LimbConfig(_Model):
     ] = [5.0, 5.0, 5.0]
     """Torque limit of the limb servos per joint [N m] (assumption): the servo saturates
     there."""
+    gravity_compensation: bool = True
+    """On the testbed, ASTRO's limb servos add the torque that holds the limbs' own weight
+    in the lab's 1 g less the emulated gravity, from their joint angles and the robot's
+    attitude (app.sim.limb_gravity): the limbs hang as in the emulated gravity, as in the
+    reference world. False: they sag under 1 g (~1.4 deg at the hip pitch at rest)."""
 
     @model_validator(mode="after")
     def _limits_hold_rest(self) -> LimbConfig:

@@ -60,13 +60,29 @@ def test_departure_speed_is_the_momentum_the_push_gives():
 @pytest.mark.slow
 def test_soft_landing_is_a_go_in_both_worlds():
     """The soft landing on Eros passes every check in the reference world and on the
-    simulated testbed; both predict the touchdown within 0.1 s of each other."""
+    simulated testbed; the testbed's touchdown is within 20 ms of the free-floating world's
+    and its base velocity after touchdown within 5 % (issue 13's aims: +3 ms and 3.5 %
+    measured; -27 ms and 5.7 % while the limbs sagged under 1 g and the launch handed its
+    tracking transient to eq. (1); 6.5 % with the `lead` delay compensation). A lab
+    execution is this emulation preview bit for bit (tests/experiments/test_execute.py)."""
+    from app.analysis.plan_compare import Track, compare
+
     r = preview_plan(load_plan("soft_landing", CFG), CFG)
     failed = [(c.world, c.name, c.reason) for c in r.checks if not c.passed]
     assert r.verdict == "go", failed
-    ref, emu = r.predicted["reference"].events, r.predicted["emulation"].events
-    assert ref.touchdown_s is not None and emu.touchdown_s is not None
-    assert abs(ref.touchdown_s - emu.touchdown_s) < 0.1
+    ref, emu = r.predicted["reference"], r.predicted["emulation"]
+    assert ref.events.touchdown_s is not None and emu.events.touchdown_s is not None
+    c = compare(
+        Track.of(ref.trajectory),
+        Track.of(emu.trajectory),
+        (ref.events.touchdown_s, ref.events.liftoff_s),
+        (emu.events.touchdown_s, emu.events.liftoff_s),
+        "reference",
+    )
+    assert c.touchdown.error_s is not None and abs(c.touchdown.error_s) <= 0.020
+    vat = c.velocity_after_touchdown
+    assert vat.rule == "at lift-off" and vat.relative_error is not None
+    assert vat.relative_error < 0.05
     names = {c.name for c in r.checks if c.world == "emulation"}
     assert {"testbed safety", "arm joint limits", "arm workspace", "F/T range"} <= names
 
@@ -111,6 +127,7 @@ def test_preview_does_not_touch_a_rig():
     live.start()
     live.advance(0.01)
     before = (live.data.time, live.data.qpos.copy(), live.cycle)
+    limb_ctrl = live.data.ctrl[live.ids.limb_servos].copy()  # rest targets + gravity feed-forward
     plan = plan_from_data(
         {"name": "short", "asteroid": "eros", "horizon_s": 0.3,
          "steps": [{"posture": "crouch", "duration_s": 0.2}]},
@@ -125,21 +142,26 @@ def test_preview_does_not_touch_a_rig():
         tcp.accept()
     assert (live.data.time, live.cycle) == (before[0], before[2])
     np.testing.assert_array_equal(live.data.qpos, before[1])
-    assert live.data.ctrl[live.ids.limb_servos].tolist() == [0.0] * 18
+    np.testing.assert_array_equal(live.data.ctrl[live.ids.limb_servos], limb_ctrl)
     for s in (udp_ft, udp_arm, tcp):
         s.close()
 
 
 @pytest.mark.parametrize("plan_name", ["hop", "soft_landing"])
 def test_testbed_start_is_corrected_for_the_limbs_sag(plan_name: str):
-    """The limbs sag under 1 g on the testbed (below the rest posture the start height is
-    measured on); the emulation's start height is raised by that sag, so the lowest foot
-    starts at the plan's clearance (hop: touching) as in the reference world."""
+    """Without the servos' gravity compensation the limbs sag under 1 g on the testbed
+    (below the rest posture the start height is measured on); the emulation's start height
+    is raised by that sag, so the lowest foot starts at the plan's clearance (hop:
+    touching) as in the reference world. With it (the default) they sag by the emulated
+    gravity's share only: under 10 um (Eros: 1.4 um)."""
     from app.experiments.preview import emulation_config, plan_config, sagged_clearance_m
 
     plan = load_plan(plan_name, CFG)
-    cfg = plan_config(plan, CFG)
-    assert sagged_clearance_m(SimRig(cfg), cfg) < plan.approach.clearance_m - 1e-3
-    fixed = emulation_config(plan, cfg)
-    gap = sagged_clearance_m(SimRig(fixed), fixed)
-    assert gap == pytest.approx(plan.approach.clearance_m, abs=1e-9)
+    off = with_values(CFG, {"robot.limbs.gravity_compensation": False})
+    for base, sag_min, sag_max in ((off, 1e-3, 1e-2), (CFG, 0.0, 1e-5)):
+        cfg = plan_config(plan, base)
+        sag = plan.approach.clearance_m - sagged_clearance_m(SimRig(cfg), cfg)
+        assert sag_min <= sag < sag_max
+        fixed = emulation_config(plan, cfg)
+        gap = sagged_clearance_m(SimRig(fixed), fixed)
+        assert gap == pytest.approx(plan.approach.clearance_m, abs=1e-9)
