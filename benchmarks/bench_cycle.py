@@ -4,7 +4,7 @@ Run from the repository root:
 
     python benchmarks/bench_cycle.py [--cycles 3000]
 
-Prints µs per call of each part of one 1 kHz cycle (plant, ground truth, the controller's
+Prints CPU µs per call of each part of one 1 kHz cycle (plant, ground truth, the controller's
 stages: input wrench, admittance input with the passivity observer, admittance step,
 tracking and IK; safety, recording), the whole cycle with and without the reference world,
 and their ratios to one bare ``mj_step`` measured in the same run. Its last lines are the
@@ -19,6 +19,8 @@ figures of issue 12, each a ratio or a rate measured in this run:
   those cycles, minus the same recorder opened and closed with no cycle, per cycle;
 - ``headless_rtf``: simulated s / wall s of the run loop of ``mgemu run astro_landing``
   (with its log), first cycle to last;
+- ``headless_rtf_cpu``: the same run's simulated s / CPU s of the whole run (model build,
+  loop, recorder process): what a loaded machine cannot distort;
 - ``rollout_landings_per_s``: 3 s reference-world landings per wall second, batched
   through :func:`app.sim.rollout.roll_landings` on two MuJoCo threads.
 """
@@ -52,13 +54,15 @@ ROLLOUT_WINDOW_S = 3.0
 
 
 def per_call_us(fn: Callable[[], object], n: int, repeats: int = 5) -> float:
-    """Best-of-``repeats`` mean time of ``fn`` over ``n`` calls [µs]."""
+    """Best-of-``repeats`` mean CPU time of ``fn`` over ``n`` calls [µs] (CPU time of this
+    process: on a loaded machine wall time measures the other jobs; the ratios below compare
+    CPU with CPU, so they hold under load)."""
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(n):
             fn()
-        best = min(best, (time.perf_counter() - t0) / n)
+        best = min(best, (time.process_time() - t0) / n)
     return best * 1e6
 
 
@@ -113,11 +117,14 @@ def recorder_cost(cfg: config.Config, recs: list[CycleRecord], tmp: Path) -> tup
     return (size[1] - size[0]) / span_s, 1e6 * (cpu_s[1] - cpu_s[0]) / len(recs)
 
 
-def headless_rtf(tmp: Path) -> float:
-    """Simulated s / wall s of the run loop of ``mgemu run astro_landing`` (with its log)."""
+def headless_rtf(tmp: Path) -> tuple[float, float]:
+    """(simulated s / wall s of the run loop, simulated s / CPU s of the whole run with its
+    recorder process) of ``mgemu run astro_landing`` (with its log)."""
     cfg = config.load("astro_landing", values={"loop.pacing": "free"})
+    c0 = _cpu_s()
     result = run_experiment(cfg, tmp / "run.mcap")
-    return result.simulated_s / result.loop_wall_s
+    cpu_s = _cpu_s() - c0
+    return result.simulated_s / result.loop_wall_s, result.simulated_s / cpu_s
 
 
 def rollout_rate() -> tuple[float, float]:
@@ -231,7 +238,7 @@ def main() -> None:
         recorder.close()
         s_rec.rig.close()
         log_rate, rec_cpu = recorder_cost(cfg, landing_records(cfg, n), Path(tmp))
-        rtf = headless_rtf(Path(tmp))
+        rtf, rtf_cpu = headless_rtf(Path(tmp))
 
     cfg_noref = config.load("astro_landing", ["loop.pacing=free", "experiment.reference=false"])
     s_noref = emulating_session(cfg_noref, None, keep_history=False)
@@ -263,6 +270,7 @@ def main() -> None:
     print(f"log_bytes_per_s={log_rate:.0f}")
     print(f"recorder_cpu_us_per_cycle={rec_cpu:.1f}")
     print(f"headless_rtf={rtf:.2f}")
+    print(f"headless_rtf_cpu={rtf_cpu:.2f}")
     print(f"rollout_landings_per_s={landings_per_s:.1f}")
 
 

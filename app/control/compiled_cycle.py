@@ -31,8 +31,10 @@ class FrontEnd(NamedTuple):
     poses: MountPoses
     wrench_B_W: np.ndarray
     """(6,) compensated contact wrench at B in W [N, N m]."""
+    J_B_W: np.ndarray
+    """(6, 7) geometric Jacobian of B in W (stages 2 and 3)."""
     block: np.ndarray
-    """The kernel's output block (the Jacobian of B for stage 3)."""
+    """The kernel's output block (read by stage 3's kernel)."""
 
 
 def geometry_params(kin: PA10Kinematics, mount: Mount) -> np.ndarray:
@@ -74,7 +76,8 @@ class CompiledStages:
         T_W_F = SE3(flange[:, :3], flange[:, 3])
         frames = ArmFrames(rows[:7, :, 2], rows[:7, :, 3], T_W_F, rows.reshape(8, 12))
         poses = MountPoses(T_W_F, SE3(S[:, :3], S[:, 3]), SE3(B[:, :3], B[:, 3]))
-        return FrontEnd(frames, poses, block[k.FRONT_WRENCH : k.FRONT_J], block)
+        J = block[k.FRONT_J : k.FRONT_SIZE].reshape(6, 7)
+        return FrontEnd(frames, poses, block[k.FRONT_WRENCH : k.FRONT_J], J, block)
 
     def track(self, q: np.ndarray, front: FrontEnd, virtual: VirtualStep) -> Tracking:
         """Tracking twist and differential IK of B (one kernel)."""

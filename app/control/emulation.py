@@ -286,7 +286,8 @@ class EmulationController:
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
-            virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
+            measured = ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, front.J_B_W)
+            virtual = self.virtual.step(w_B, measured)
             tracking = stages.track(arm.q_rad, front, virtual)
         else:
             frames = self.kin.chain(arm.q_rad)

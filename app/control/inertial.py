@@ -53,7 +53,6 @@ from collections import deque
 import numpy as np
 
 from app.control.wrench import inertial_wrench_W
-from app.model.pa10 import ArmFrames, PA10Kinematics
 
 
 class InertialCompensation:
@@ -89,15 +88,14 @@ class InertialCompensation:
 
     def step(
         self,
-        frames: ArmFrames,
-        p_W_B: np.ndarray,
+        J_B_W: np.ndarray,
         qd_rad_s: np.ndarray,
         com_W_rel_B: np.ndarray,
         accel_W: np.ndarray | None = None,
     ) -> np.ndarray:
         """(6,) wrench to add to the sensor's wrench at B, in W [N, N m].
 
-        frames: the arm's FK pass of this cycle; p_W_B (3,) [m]: B in W; qd_rad_s (7,):
+        J_B_W: (6, 7) geometric Jacobian of B in W this cycle; qd_rad_s (7,):
         measured joint velocities [rad/s]; com_W_rel_B (3,): payload CoM relative to B, in W
         [m]. accel_W (6,): B's measured acceleration from elsewhere [m/s^2, rad/s^2] (the
         encoder smoother the force predictor uses, so its put-back inertial force cancels
@@ -105,8 +103,7 @@ class InertialCompensation:
         line) has been seen.
         """
         if accel_W is None:
-            J = PA10Kinematics.jacobian_from_chain(frames, p_W_B)
-            self._twist.append(J @ np.asarray(qd_rad_s, float))
+            self._twist.append(J_B_W @ np.asarray(qd_rad_s, float))
             if len(self._twist) <= self.window:
                 return np.zeros(6)
             accel = (self._twist[-1] - self._twist[0]) / (self.window * self.dt)

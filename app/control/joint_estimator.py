@@ -127,15 +127,21 @@ class JointAccelerationSmoother:
         np.greater_equal(self._t, t_s - self.span_s - self._tol_s, out=w)
         if self._count < n:
             w[self._count :] = 0.0  # the ring is filled from slot 0
-        if w.sum() < 3.0:
+        m0 = float(w.sum())
+        if m0 < 3.0:
             return self.qdd_rad_s2
-        np.subtract(self._t, np.dot(w, self._t) / w.sum(), out=x)
-        x *= w
-        m = [float(np.dot(w, x**k)) for k in range(5)]
-        normal = np.array([m[0:3], m[1:4], m[2:5]])
-        row = np.linalg.inv(normal)[2]  # c2 = row . sum_j w_j (1, x_j, x_j^2) q_j
-        np.multiply(x, row[1] + row[2] * x, out=x)
-        x += row[0]
+        np.subtract(self._t, np.dot(w, self._t) / m0, out=x)
+        x *= w  # 0 outside the window (w is 0 or 1), so sum_j w_j x_j^k = sum_j x_j^k
+        x2 = x * x
+        m1, m2 = float(np.dot(w, x)), float(np.dot(w, x2))
+        m3, m4 = float(np.dot(x, x2)), float(np.dot(x2, x2))
+        # c2 = r . sum_j w_j (1, x_j, x_j^2) q_j, r the last row of the inverse of the
+        # normal matrix [[m0, m1, m2], [m1, m2, m3], [m2, m3, m4]]: its cofactors over det.
+        c0, c1, c2 = m1 * m3 - m2 * m2, m1 * m2 - m0 * m3, m0 * m2 - m1 * m1
+        det = m2 * c0 + m3 * c1 + m4 * c2
+        r0, r1, r2 = c0 / det, c1 / det, c2 / det
+        np.multiply(x, r1 + r2 * x, out=x)
+        x += r0
         x *= 2.0 * w  # acceleration = 2 c2
         np.dot(x, self._q, out=self.qdd_rad_s2)
         return self.qdd_rad_s2

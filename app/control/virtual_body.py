@@ -60,7 +60,7 @@ from app.control.admittance import (
     check_stable,
     ramp_params,
 )
-from app.control.delay_compensation import ForcePredictor, PassivityController, tip_velocity_W
+from app.control.delay_compensation import ForcePredictor, PassivityController
 from app.control.inertial import InertialCompensation
 from app.control.mass_stability import MassBound, check_masses, mass_bound
 from app.control.wrench import PayloadModel
@@ -88,6 +88,15 @@ class ArmMeasurement(NamedTuple):
     """(7,) joint accelerations at the F/T sample's age [rad/s^2]
     (:class:`~app.control.joint_estimator.JointAccelerationSmoother`; None: the predictor
     differences the measured tip velocity)."""
+    J_B_W: np.ndarray | None = None
+    """(6, 7) geometric Jacobian of B in W [m/rad; 1] (the compiled front end's); None:
+    computed from ``frames`` when stage 2 needs it (:meth:`jacobian_B`)."""
+
+    def jacobian_B(self) -> np.ndarray:
+        """(6, 7) geometric Jacobian of B in W, computed at most once per measurement."""
+        if self.J_B_W is not None:
+            return self.J_B_W
+        return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.T_W_B.p)
 
 
 @dataclass(frozen=True)
@@ -203,21 +212,24 @@ class AdmittanceInput:
         )
         q_in = (w_pc if self.compensate_delay else wrench_B_W) + self.external_W
         p_W_B = arm.poses.T_W_B.p
+        # One Jacobian of B serves the predictor and the inertial term (v = J qd, a = J qdd).
+        J = arm.jacobian_B() if self.predictor is not None or self.inertial is not None else None
         if self.predictor is not None:
-            v_tip = tip_velocity_W(arm.frames, p_W_B, arm.qd_rad_s)
+            assert J is not None
+            v_tip = J[:3] @ arm.qd_rad_s
             a_tip = None
             if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
-                a_tip = tip_velocity_W(arm.frames, p_W_B, arm.qdd_rad_s2)
+                a_tip = J[:3] @ arm.qdd_rad_s2
             q_in = (
                 self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip) + self.external_W
             )
         if self.inertial is not None:
+            assert J is not None
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
             accel = None  # with the predictor: the same acceleration it put back
             if self.predictor is not None and arm.qdd_rad_s2 is not None:
-                J = PA10Kinematics.jacobian_from_chain(arm.frames, p_W_B)
                 accel = J @ arm.qdd_rad_s2
-            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel, accel)
+            q_in = q_in + self.inertial.step(J, arm.qd_rad_s, com_rel, accel)
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
 

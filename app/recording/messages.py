@@ -147,20 +147,37 @@ def _tf(ts: bytes, parent: str, child: str, p: Any, q_wxyz: Any) -> bytes:
     return wire.length_delimited(_FTS, ts + _frames(parent, child) + _pose(p, q_wxyz))
 
 
+_RX_PI = (0.0, 1.0, 0.0, 0.0)
+_IDENT = (1.0, 0.0, 0.0, 0.0)
+
+
+@cache
+def _fixed_tfs(mount: MountChain) -> tuple[bytes, bytes, bytes]:
+    """The bodies (after the timestamp) of the chain's fixed transforms: world -> arm_base,
+    flange -> sensor, sensor -> astro_base (encoded once per mount)."""
+    h, hs, lm = mount.base_height_m, mount.sensor_height_m, mount.mount_length_m
+    return (
+        _frames(ch.FRAME_WORLD, ch.FRAME_ARM_BASE) + _pose((0.0, 0.0, h), _IDENT),
+        _frames(ch.FRAME_FLANGE, ch.FRAME_SENSOR) + _pose((0.0, 0.0, hs), _IDENT),
+        _frames(ch.FRAME_SENSOR, ch.FRAME_ROBOT) + _pose((0.0, 0.0, lm), _RX_PI),
+    )
+
+
 def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
     """foxglove.FrameTransforms: world -> arm_base -> flange -> sensor -> astro_base, plus
     world -> truth/astro_base and world -> reference/astro_base when present."""
     p_W_B, q_W_B = rec.p_tip_W, rec.quat_W_tip
     l_BF = mount.sensor_height_m + mount.mount_length_m
     d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
-    q_W_F = quat_mul(q_W_B, [0.0, 1.0, 0.0, 0.0])
+    q_W_F = quat_mul(q_W_B, _RX_PI)
     p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
-    ident = (1.0, 0.0, 0.0, 0.0)
+    arm_base, sensor, robot = _fixed_tfs(mount)
+    ld = wire.length_delimited
     out = [
-        _tf(ts, ch.FRAME_WORLD, ch.FRAME_ARM_BASE, (0.0, 0.0, mount.base_height_m), ident),
+        ld(_FTS, ts + arm_base),
         _tf(ts, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE, p_A_F, q_W_F),
-        _tf(ts, ch.FRAME_FLANGE, ch.FRAME_SENSOR, (0.0, 0.0, mount.sensor_height_m), ident),
-        _tf(ts, ch.FRAME_SENSOR, ch.FRAME_ROBOT, (0.0, 0.0, mount.mount_length_m), _RX_PI),
+        ld(_FTS, ts + sensor),
+        ld(_FTS, ts + robot),
     ]
     for body, frame in (
         (rec.truth, ch.FRAME_TRUTH_ROBOT),
@@ -169,9 +186,6 @@ def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
         if body is not None:
             out.append(_tf(ts, ch.FRAME_WORLD, frame, body.p_B_W, body.quat_W_B))
     return b"".join(out)
-
-
-_RX_PI = (0.0, 1.0, 0.0, 0.0)
 
 
 class _JointsTemplate:
@@ -192,11 +206,12 @@ class _JointsTemplate:
                 pos += 9
         self.n_fields = len(fields)
         self.buf = np.frombuffer(bytearray(b"".join(parts)), dtype=np.uint8)
-        self.idx = (np.asarray(slots)[:, None] + np.arange(8)).ravel()
-        """Byte positions of the doubles, joint-major (joint 0 fields, joint 1 fields...)."""
+        field_major = np.asarray(slots).reshape(len(names), len(fields)).T.ravel()
+        self.idx = (field_major[:, None] + np.arange(8)).ravel()
+        """Byte positions of the doubles, field-major (field 0 of every joint, field 1...)."""
 
     def fill(self, values: list[Any]) -> bytes:
-        v = values[0] if self.n_fields == 1 else np.stack(values, axis=1)
+        v = values[0] if self.n_fields == 1 else np.concatenate(values)
         self.buf[self.idx] = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).ravel()
         return self.buf.tobytes()
 

@@ -216,6 +216,11 @@ class RowLayout:
             i += n
         return tuple(out)
 
+    @cached_property
+    def views(self) -> tuple[tuple[int, int, tuple[int, ...] | None], ...]:
+        """:attr:`slices` with shape None for 1-D arrays (a slice is already the view)."""
+        return tuple((a, b, None if len(s) == 1 else s) for a, b, s in self.slices)
+
 
 def gather(rec: CycleRecord) -> tuple[tuple[Any, ...], list[np.ndarray]]:
     """(layout key, arrays in row order) of ``rec``: attribute reads only, no copies."""
@@ -262,7 +267,7 @@ class Packer:
 
 def rebuild(row: np.ndarray, lay: RowLayout, strings: dict[int, Any]) -> CycleRecord:
     """The CycleRecord of one body (``row`` owned by the caller, arrays are views of it)."""
-    arrays = [row[a:b].reshape(shape) for a, b, shape in lay.slices]
+    arrays = [row[a:b] if shape is None else row[a:b].reshape(shape) for a, b, shape in lay.views]
     nc = len(CYCLE_ARRAYS)
     fields = dict(zip(CYCLE_ARRAYS, arrays[:nc], strict=True))
     rest = arrays[nc:]

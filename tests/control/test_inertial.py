@@ -33,7 +33,7 @@ def test_inertial_wrench_is_the_one_of_the_sample_instant(delay: int, window: in
     direction = np.array([0.1, -0.2, 0.3, 0.05, -0.4, 0.2, 0.1])
     comp = InertialCompensation(DT, 4.62, delay, window)
     r = np.array([0.0, 0.01, -0.05])
-    out = [comp.step(frames, p_B, direction * (k * DT) ** 2, r) for k in range(40)]
+    out = [comp.step(J, direction * (k * DT) ** 2, r) for k in range(40)]
     k = 30
     lag = max(delay - (window - 1) // 2, 0)
     # mean acceleration over the window ending at k - lag: d/dt (t^2) = 2 t at its centre
