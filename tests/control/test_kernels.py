@@ -5,7 +5,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app import config
@@ -198,21 +198,27 @@ def test_ik_non_finite_inputs_give_the_reference_reason(ctl):
     assert not np.any(got.ik.qd)
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(
     seed=seeds,
     mode=st.sampled_from(["off", "lead", "passivity", "predictor"]),
     feedforward=st.booleans(),
+    inertial=st.booleans(),
 )
-def test_whole_controller_matches_reference(seed, mode, feedforward):
+def test_whole_controller_matches_reference(seed, mode, feedforward, inertial):
     """EmulationController compiled and reference, fed the same 40 random cycles of
     emulation (moving arm, contact wrench, any delay compensation, with or without the
-    servo feed-forward), give the same outputs to 1e-12: the two pipelines cannot drift
-    apart."""
-    cfg = config.with_values(
-        CFG,
-        {"controller.delay_compensation.mode": mode, "arm.ik.servo_feedforward": feedforward},
-    )
+    servo feed-forward and the inertial compensation, which read the compiled front end's
+    Jacobian of B or the reference's), give the same outputs to 1e-12: the two pipelines
+    cannot drift apart."""
+    values: dict[str, object] = {
+        "controller.delay_compensation.mode": mode,
+        "arm.ik.servo_feedforward": feedforward,
+    }
+    assume(not (inertial and feedforward))  # the mass bound refuses every m for that pair
+    if inertial:  # and the preset's masses with the inertial term alone
+        values |= {"controller.compensation.inertial": True, "controller.m": [10, 10, 10, 1, 1, 1]}
+    cfg = config.with_values(CFG, values)
     pair = [EmulationController(cfg, compiled=c) for c in (True, False)]
     rng = np.random.default_rng(seed)
     q = np.deg2rad(cfg.arm.home_deg) + rng.normal(0, 0.1, 7)
