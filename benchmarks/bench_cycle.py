@@ -51,6 +51,9 @@ from app.types.telemetry import CycleRecord
 ROLLOUT_CASES = 16
 ROLLOUT_WINDOW_S = 3.0
 """Reference-world landings of the rollout figure, and the time each may take [s]."""
+CLOSE_S = 120.0
+"""How long a recorder child may make no progress before close() gives up [s]: on a
+heavily loaded machine a niced child can starve for longer than the default 10 s."""
 
 
 def per_call_us(fn: Callable[[], object], n: int, repeats: int = 5) -> float:
@@ -109,7 +112,7 @@ def recorder_cost(cfg: config.Config, recs: list[CycleRecord], tmp: Path) -> tup
         rec = ProcessRecorder(path, config.to_yaml(cfg), meta, t0_s=-10.0)
         for r in records:
             rec.write_cycle(r)
-        state = rec.finish()
+        state = rec.finish(timeout=CLOSE_S)
         assert state.complete, state.reason
         cpu_s.append(_cpu_s() - c0)
         size.append(os.path.getsize(path))
@@ -230,12 +233,12 @@ def main() -> None:
         parts["recording: write_cycle (enqueue)"] = per_call_us(
             lambda: recorder.write_cycle(last), n
         )
-        recorder.close()
+        recorder.close(timeout=CLOSE_S)
         s_rec.rig.close()
         recorder = ProcessRecorder(rec_path, config.to_yaml(cfg), {}, t0_s=-10.0)
         s_rec = emulating_session(cfg, recorder, keep_history=False)
         whole_ref = per_call_us(s_rec.step, n // 3, repeats=3)
-        recorder.close()
+        recorder.close(timeout=CLOSE_S)
         s_rec.rig.close()
         log_rate, rec_cpu = recorder_cost(cfg, landing_records(cfg, n), Path(tmp))
         rtf, rtf_cpu = headless_rtf(Path(tmp))
