@@ -93,7 +93,8 @@ class ArmMeasurement(NamedTuple):
     computed from ``frames`` when stage 2 needs it (:meth:`jacobian_B`)."""
 
     def jacobian_B(self) -> np.ndarray:
-        """(6, 7) geometric Jacobian of B in W, computed at most once per measurement."""
+        """(6, 7) geometric Jacobian of B in W: the given one, else one pass over
+        ``frames`` (stage 2 calls it once per cycle)."""
         if self.J_B_W is not None:
             return self.J_B_W
         return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.T_W_B.p)
