@@ -64,7 +64,9 @@ def test_tare_and_stop_reach_the_box(fake_ft: FakeNetFT, netft: NetFTDriver) -> 
     s = netft.read()
     assert s is not None and np.allclose(s.wrench_S, 0.0, atol=1e-5)
     netft.close()
-    assert (CMD_SET_BIAS, 0) in fake_ft.requests and fake_ft.requests[-1] == (CMD_STOP, 0)
+    # The STOP datagram is in flight when close() returns: wait for the box to take it.
+    wait_until(lambda: fake_ft.requests[-1] == (CMD_STOP, 0), what="the STOP request")
+    assert (CMD_SET_BIAS, 0) in fake_ft.requests
 
 
 def test_no_device_is_a_hardware_error() -> None:
