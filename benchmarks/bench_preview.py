@@ -1,11 +1,14 @@
 """Plan preview speed: the reference world (one mujoco.rollout) and the emulation (the
-simulated testbed and the controller, stepped in Python), beside real time.
+simulated testbed and the controller, stepped in Python), beside real time and the aims.
 
-Previews a plan (default ``soft_landing``, 10 s) and prints, for each world, wall and CPU
-time and the ratio to real time (the plan's duration), plus a same-run baseline: the same
-reference-world steps taken one ``mj_step`` at a time from Python (ReferenceWorld.step).
-The aim (issue 13): a 10 s plan in <= 0.5 s (reference) and <= 2 s (emulation). CPU time
-is printed beside wall time because this machine is shared.
+Previews a plan (default ``soft_landing``, 10 s) ``--repeat`` times per world and prints the
+median wall and CPU time of each, the plan's duration (its real time) over that time, the
+ratio to a same-run baseline (the reference world's steps taken one ``mj_step`` at a time
+from Python, ReferenceWorld.step) and the aim of issue 13: a 10 s plan in <= 0.5 s in the
+reference world, <= 2 s in emulation (scaled to the plan's duration), judged on CPU time
+because this machine is shared. The reference world is built once per configuration and
+kept (app.sim.landing_world.landing_world): its build is a row of its own, the previews
+reuse it.
 
     python benchmarks/bench_preview.py --plan soft_landing
 """
@@ -13,58 +16,93 @@ is printed beside wall time because this machine is shared.
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
-from app.config import load
+from app.config import Config, load
 from app.experiments.plans import load_plan
 from app.experiments.preview import plan_config, predict_emulation, predict_reference
 from app.model.emulated import emulated_body
+from app.sim.landing_world import LandingWorld, landing_world
 from app.sim.reference import ReferenceWorld
+from app.types.plan import Plan
+
+AIM_S_PER_10_S = {"reference": 0.5, "emulation": 2.0}
+"""Issue 13's aims: preview time of a 10 s plan [s], per world."""
 
 
-def _timed(fn, *args) -> tuple[float, float]:  # type: ignore[no-untyped-def]
-    w0, c0 = time.perf_counter(), time.process_time()
-    fn(*args)
-    return time.perf_counter() - w0, time.process_time() - c0
+def _median_times(fn: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Median wall and CPU time of ``repeat`` calls [s]."""
+    walls, cpus = [], []
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus)
 
 
-def _python_steps(cfg, duration_s: float) -> None:  # type: ignore[no-untyped-def]
+def _python_steps(cfg: Config, duration_s: float) -> None:
+    """The baseline: the reference world stepped from Python for duration_s [s]."""
     body = emulated_body(cfg)
     ref = ReferenceWorld(cfg, body.extra_mass_kg, body.extra_inertia_diag)
     ref.reset(np.array([0.65, 0.0, 0.3]), np.array([1.0, 0, 0, 0]), np.zeros(6))
     ref.step(duration_s)
 
 
+Row = tuple[Callable[[], object], str]
+
+
+def _rows(plan: Plan, cfg_p: Config, emulation: bool) -> dict[str, Row]:
+    """Label -> (what to time, the world whose aim applies, 'baseline' or 'build')."""
+    rows: dict[str, Row] = {
+        "reference, mj_step loop in Python (baseline)": (
+            lambda: _python_steps(cfg_p, plan.duration_s),
+            "baseline",
+        ),
+        "reference world: build (once per config)": (lambda: LandingWorld(cfg_p), "build"),
+        "reference world preview (mujoco.rollout)": (
+            lambda: predict_reference(plan, cfg_p),
+            "reference",
+        ),
+    }
+    if emulation:
+        rows["emulation preview (testbed + controller)"] = (
+            lambda: predict_emulation(plan, cfg_p),
+            "emulation",
+        )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--plan", default="soft_landing", help="plan name or YAML file")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per world (best is printed)")
-    ap.add_argument("--no-emulation", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per row (the median is printed)")
+    ap.add_argument("--no-emulation", action="store_true", help="time the reference world only")
     args = ap.parse_args()
     cfg = load()
     plan = load_plan(args.plan, cfg)
     cfg_p = plan_config(plan, cfg)
     real = plan.duration_s
-    rows = {
-        "reference, python mj_step loop (baseline)": _python_steps,
-        "reference, mujoco.rollout (preview)": predict_reference,
-    }
-    if not args.no_emulation:
-        rows["emulation, testbed + controller"] = predict_emulation
-    print(f"plan {plan.name}: {real:g} s of plan time (real time); best of {args.repeat}")
+    landing_world(cfg_p)  # the previews reuse the kept world, as the console's do
+    print(
+        f"plan {plan.name}: {real:g} s of plan time (its real time); median of {args.repeat} "
+        "runs; aims on CPU time"
+    )
     base = None
-    for label, fn in rows.items():
-        arg = real if fn is _python_steps else plan
-        times = [_timed(fn, cfg_p, arg) if fn is _python_steps else _timed(fn, arg, cfg_p)
-                 for _ in range(args.repeat)]  # fmt: skip
-        wall, cpu = min(times)
-        base = base or wall
-        print(
-            f"  {label:42s} wall {wall:7.3f} s  cpu {cpu:7.3f} s  "
-            f"{real / wall:6.1f}x real time  {base / wall:5.2f}x baseline"
-        )
+    for label, (fn, world) in _rows(plan, cfg_p, not args.no_emulation).items():
+        wall, cpu = _median_times(fn, args.repeat)
+        base = base or cpu
+        line = f"  {label:45s} wall {wall:6.3f} s  cpu {cpu:6.3f} s  {cpu / base:5.2f}x baseline"
+        if world != "build":
+            line += f"  {real / cpu:6.1f}x real time"
+        if world in AIM_S_PER_10_S:
+            limit = AIM_S_PER_10_S[world] * real / 10.0
+            line += f"  aim <= {limit:g} s: {'met' if cpu <= limit else 'MISSED'}"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from app.experiments.landing_candidates import (
     landing_case,
     world_config,
 )
-from app.sim.landing_world import LandingCase, LandingWorld, surface_normal_W
+from app.sim.landing_world import LandingCase, LandingWorld, landing_world, surface_normal_W
 from app.sim.rollout import LandingOutcomes, roll_landings
 
 WINDOW_S = 8.0
@@ -52,23 +52,10 @@ class CoarseBatch:
     process, 1 in each of several worker processes."""
 
 
-_WORLDS: dict[str, LandingWorld] = {}
-"""Per worker process: reference worlds already built, by configuration."""
-
-
-def _world(cfg: Config) -> LandingWorld:
-    key = json.dumps(cfg.model_dump(mode="json"), sort_keys=True)
-    if key not in _WORLDS:
-        if len(_WORLDS) > 16:
-            _WORLDS.clear()
-        _WORLDS[key] = LandingWorld(cfg)
-    return _WORLDS[key]
-
-
 def coarse_batch(batch: CoarseBatch) -> list[dist.Row]:
     """Worker: land a batch in the reference world and judge each landing -> rows."""
     cpu0 = time.process_time()
-    world = _world(batch.cfg)
+    world = landing_world(batch.cfg)
     out = roll_landings(world, list(batch.cases), threads=batch.threads, window_s=WINDOW_S)
     rows = landing_rows(world, batch, out)
     cpu = (time.process_time() - cpu0) / len(rows)

@@ -1,9 +1,10 @@
 r"""Preview a teleoperation plan before it runs: predict it, then go or no-go (issue 13).
 
-Two predictions, neither touching a running rig (each builds its own world):
+Two predictions, neither touching a running rig (each in a world of its own):
 
 - **reference**: the robot truly free-floating in the asteroid's gravity (the landing
-  finder's reference world, :class:`app.sim.landing_world.LandingWorld`), the plan's limb
+  finder's reference world, :class:`app.sim.landing_world.LandingWorld`, built once per
+  configuration and kept: :func:`app.sim.landing_world.landing_world`), the plan's limb
   targets as open-loop servo controls, one :func:`mujoco.rollout` call (C speed);
 - **emulation**: the simulated testbed (PA10 + F/T sensor + admittance controller, a fresh
   :class:`app.sim.testbed.SimRig` whatever ``cfg.rig`` says) stepped free-running, the
@@ -23,13 +24,13 @@ import numpy as np
 from mujoco import rollout
 
 from app.config import Config, with_values
-from app.control.plan_schedule import limb_target_series, limb_targets_rad
+from app.control.plan_schedule import limb_target_series
 from app.engine.session import Session
 from app.experiments.preview_checks import WorldRun, events_of, metrics_of, world_checks
 from app.maths.rotations import matrix_to_quat, rot_x, rot_y, rot_z
 from app.model.emulated import emulated_com_velocity
 from app.model.start_pose import default_start
-from app.sim.landing_world import STATE_SPEC, LandingWorld, start_position_W
+from app.sim.landing_world import landing_world, start_position_W
 from app.sim.testbed import SimRig
 from app.types.plan import Plan
 from app.types.preview import Check, PreviewResult, Trajectory, Verdict, WorldPrediction
@@ -76,14 +77,12 @@ def attitude_W_B(plan: Plan) -> np.ndarray:
 def predict_reference(plan: Plan, cfg: Config) -> WorldRun:
     """The plan in the free-floating reference world (one rollout), sampled every control
     cycle."""
-    world = LandingWorld(cfg)
+    world = landing_world(cfg)
     m, placer = world.model, world.placer
     rot = attitude_W_B(plan)
     p0 = start_position_W(cfg, rot, cfg.surface.tilt_deg, plan.approach.clearance_m)
     twist = np.r_[plan.approach.velocity_m_s, plan.approach.angular_velocity_rad_s]
-    placer.reset(p0, matrix_to_quat(rot), twist)
-    state0 = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
-    mujoco.mj_getState(placer.model, placer.data, state0, STATE_SPEC)
+    state0 = world.state_at(p0, matrix_to_quat(rot), twist)
     sub, dt = cfg.loop.physics_substeps, cfg.loop.dt
     n_cycles = int(round(plan.duration_s / dt))
     t_cycles = np.arange(n_cycles) * dt
@@ -140,19 +139,36 @@ def emulation_config(plan: Plan, cfg: Config) -> Config:
     return with_values(cfg, {"experiment.start_height_m": plan.approach.clearance_m + sag})
 
 
+def cycle_targets(plan: Plan, session: Session, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plan's limb targets at every control cycle of a session, (n, 3 n_limbs) [rad]
+    (rest before plan time 0), and (n,) whether cycle i must apply them: the first cycle at
+    plan time >= 0 and every cycle whose targets differ from the previous one's (the servos
+    and the controller hold a target until changed). One vectorized evaluation at the
+    session's own cycle times, t_begin + i dt (:meth:`Session.step`)."""
+    sch = session.schedule
+    n = int(np.ceil((sch.duration_s - sch.t_begin) / session.dt)) + 2
+    t = sch.t_begin + np.arange(n) * session.dt
+    targets = limb_target_series(plan, np.maximum(t, 0.0), rest)
+    on = t >= 0.0
+    changed = on.copy()
+    changed[1:] &= ~on[:-1] | (targets[1:] != targets[:-1]).any(axis=1)
+    return targets, changed
+
+
 def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
     """The plan on a fresh simulated testbed with the emulation controller, free-running."""
     cfg = emulation_config(plan, cfg)
     rig = SimRig(cfg)
     session = Session(cfg, rig=rig, keep_history=False, truth_every_cycle=True)
     rest = rest_targets_rad(cfg)
+    targets, changed = cycle_targets(plan, session, rest)
     rows: list[tuple] = []
     try:
         session.start()
         while not session.done:
-            t = session.t_s
-            if t >= 0.0:
-                q = limb_targets_rad(plan, t, rest)
+            c = session.cycle
+            if changed[c]:
+                q = targets[c]
                 rig.set_limb_targets(q)
                 session.controller.set_limb_posture(q)
             rec = session.step()

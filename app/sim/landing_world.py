@@ -16,6 +16,8 @@ velocity of B :math:`R_y(\theta)\,(v_t, 0, -v_n)`, spin ``yaw_rate`` about the n
 from __future__ import annotations
 
 import copy
+import json
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -71,6 +73,25 @@ class LandingCase:
         return np.r_[v, self.yaw_rate_rad_s * r_w_g[:, 2]]
 
 
+_WORLDS: dict[str, LandingWorld] = {}
+"""Reference worlds already built in this process, by configuration (:func:`landing_world`)."""
+_WORLDS_KEPT = 16
+"""How many configurations' worlds :func:`landing_world` keeps."""
+
+
+def landing_world(cfg: Config) -> LandingWorld:
+    """The configuration's LandingWorld, built on first use and kept: its models are only
+    read once compiled (rollouts take their own MjData), so every landing search and plan
+    preview of one configuration shares them."""
+    key = json.dumps(cfg.model_dump(mode="json"), sort_keys=True)
+    world = _WORLDS.get(key)
+    if world is None:
+        if len(_WORLDS) >= _WORLDS_KEPT:
+            _WORLDS.clear()
+        world = _WORLDS[key] = LandingWorld(cfg)
+    return world
+
+
 def surface_normal_W(tilt_deg: float) -> np.ndarray:
     """Unit normal of the table top in W -> (3,)."""
     return rot_y(np.radians(tilt_deg))[:, 2]
@@ -103,6 +124,7 @@ class LandingWorld:
         self._payload_com_B = np.asarray(props.com_B, dtype=float)
         self._site_B = np.array([0.0, 0.0, cfg.robot.mount_length_m])
         self._flange_B = np.array([0.0, 0.0, cfg.sensor.height_m + cfg.robot.mount_length_m])
+        self._placing = threading.Lock()
 
     # ------------------------------------------------------------------ the model
 
@@ -177,10 +199,17 @@ class LandingWorld:
     def initial_state(self, case: LandingCase) -> np.ndarray:
         """Full physics state of the case at t = 0 (placed by ReferenceWorld.reset)."""
         p, rot = self.start_pose(case)
+        return self.state_at(p, matrix_to_quat(rot), case.twist_W())
+
+    def state_at(self, p_B_W: np.ndarray, quat_W_B: np.ndarray, twist_W: np.ndarray) -> np.ndarray:
+        """Full physics state with B placed at p_B_W [m], quat_W_B (w, x, y, z), moving with
+        twist_W (v of B, omega; W) [m/s, rad/s], limbs at rest (ReferenceWorld.reset; one
+        placement at a time: a cached world may serve several threads)."""
         w = self.placer
-        w.reset(p, matrix_to_quat(rot), case.twist_W())
-        state = np.empty(mujoco.mj_stateSize(w.model, STATE_SPEC))
-        mujoco.mj_getState(w.model, w.data, state, STATE_SPEC)
+        with self._placing:
+            w.reset(p_B_W, quat_W_B, twist_W)
+            state = np.empty(mujoco.mj_stateSize(w.model, STATE_SPEC))
+            mujoco.mj_getState(w.model, w.data, state, STATE_SPEC)
         return state
 
     # ------------------------------------------------------------------ read-outs

@@ -21,6 +21,7 @@ from app.experiments.distributed import read_rows
 from app.experiments.landing_report import render
 from app.experiments.search_space import make_space, parse_vary
 from app.experiments.tilted_start import AttitudeStartRig
+from app.sim.landing_world import landing_world
 from app.sim.rollout import roll_landings
 
 
@@ -121,7 +122,7 @@ def test_batched_segmented_rollout_gives_the_plain_verdicts(cfg):
     cases = tuple(cand.landing_case(wcfg, c) for c in cands)
     gravity = tuple(g for _, _, g in specs)
     batched = coarse.coarse_batch(coarse.CoarseBatch(wcfg, cases, gravity, 3600.0))
-    world = coarse._world(wcfg)
+    world = landing_world(wcfg)
     horizon = int((coarse.WINDOW_S + 0.5) / world.model.opt.timestep)  # touch-down + window
     for i, row in enumerate(batched):
         one = coarse.CoarseBatch(wcfg, cases[i : i + 1], gravity[i : i + 1], 3600.0)

@@ -10,6 +10,10 @@ all) to the 18 limb position servos (``limb_servo_kp``, the same 132), the limb 
 their ranges (``robot.limbs.joint_limits_deg``) and the servos their torque limits.
 Deliberate change (issue 11): dof_damping: the table's damper is surface.damping_Ns_m = 216
 N s/m for every payload, no longer set from the virtual mass.
+Deliberate change (issue 13, preview speed): the reference world leaves out the geoms that
+collide with nothing and the light (:func:`app.model.mjcf.without_drawing`): 28 -> 8 geoms
+(astro), 5 -> 3 (probe), their sizes and friction out of the sums; masses, inertias and
+poses unchanged (tests/sim/test_reference.py: the same states to the last bit).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ COUNTS = {
     "astro": (29, 26, 37, 3, 2, 32, 7, 26),
     "probe": (11, 8, 14, 3, 2, 14, 7, 8),
 }
-REFERENCE_COUNTS = {"astro": (22, 20, 28, 25, 18), "probe": (4, 2, 5, 7, 0)}  # nbody .. nv, nu
+REFERENCE_COUNTS = {"astro": (22, 20, 8, 25, 18), "probe": (4, 2, 3, 7, 0)}  # nbody .. nv, nu
 PAYLOAD = {  # mass [kg], com z in B [m] (x = y = 0)
     "astro": (4.62, -0.045548470510663124),
     "probe": (2.0, -0.11666666666666661),
@@ -47,7 +51,7 @@ FINGERPRINT = {  # sums over the whole model: testbed, reference (with the extra
          "jnt_range": 89.32595111706978, "dof_armature": 6.7, "limb_servo_kp": 132.0,
          "limb_servo_torque": 180.0},
         {"body_mass": 6.12, "body_inertia": 0.17595828, "body_pos": 3.6030127018922196,
-         "body_ipos": 0.86, "geom_size": 8.226, "geom_friction": 25.3428,
+         "body_ipos": 0.86, "geom_size": 1.065, "geom_friction": 5.2408,
          "jnt_stiffness": 20000.0, "dof_damping": 216.9,
          "jnt_range": 45.553093477052, "dof_armature": 0.0, "limb_servo_kp": 132.0,
          "limb_servo_torque": 180.0},
@@ -58,7 +62,7 @@ FINGERPRINT = {  # sums over the whole model: testbed, reference (with the extra
          "jnt_stiffness": 20000.0, "dof_damping": 216.0,
          "jnt_range": 43.77285764001778, "dof_armature": 6.7},
         {"body_mass": 3.5, "body_inertia": 0.14260666666666666, "body_pos": 1.65,
-         "body_ipos": 0.13666666666666666, "geom_size": 7.115, "geom_friction": 4.2255,
+         "body_ipos": 0.13666666666666666, "geom_size": 0.98, "geom_friction": 2.2153,
          "jnt_stiffness": 20000.0, "dof_damping": 216.0, "jnt_range": 0.0,
          "dof_armature": 0.0},
     ),

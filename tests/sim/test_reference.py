@@ -5,10 +5,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from mujoco import rollout
 
 from app.config import Config, with_values
 from app.errors import ConfigError
-from app.model import astro
+from app.model import astro, mjcf
 from app.model.emulated import emulated_body, emulated_com_velocity, reference_mass_floor_kg
 from app.model.start_pose import default_start
 from app.sim.reference import ReferenceWorld
@@ -81,6 +82,35 @@ def test_dropped_robot_bounces(payload):
     assert max_push > 10.0
     assert vz[-1] > 0.02  # rebounds (slower than it came in: limbs and contact absorb)
     assert vz[-1] < 0.13
+
+
+@pytest.mark.parametrize("payload", ["astro", "probe"])
+def test_leaving_out_the_drawing_changes_no_state(payload: str):
+    """The reference world without the geoms that collide with nothing and the light
+    (mjcf.without_drawing) lands a robot, limbs crouching, through the same states to the
+    last bit as the drawn world."""
+    cfg = with_values(Config(), {"robot.payload": payload, "experiment.start_height_m": 0.005})
+    world = _world(cfg)
+    drawn = mjcf.compile_spec(
+        mjcf.reference_spec(cfg, 1.0, np.full(3, 0.02), drawn=True), "reference world"
+    )
+    assert drawn.ngeom > world.model.ngeom and drawn.nlight > world.model.nlight == 0
+    twist = np.array([0.02, 0.0, -0.13, 0.0, 0.3, 0.1])
+    world.reset(default_start(cfg), np.array([1.0, 0, 0, 0]), twist)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(world.model, spec))
+    mujoco.mj_getState(world.model, world.data, state0, spec)
+    n = 1200  # 0.6 s: touch-down, compression, rebound
+    ctrl = np.zeros((1, n, world.model.nu))
+    ctrl[..., world.ids.limb_servos] = np.linspace(0.0, 0.3, n)[None, :, None]  # crouching
+    runs = [
+        rollout.rollout(m, mujoco.MjData(m), state0[None], ctrl, nstep=n)
+        for m in (world.model, drawn)
+    ]
+    (bare, _), (full, _) = runs
+    np.testing.assert_array_equal(bare, full)
+    table = 1 + world.model.jnt_qposadr[world.model.joint("table_slide").id]
+    assert bare[0, :, table].min() < -1e-5  # the feet pressed the table down [m]
 
 
 def test_step_rejects_partial_physics_steps():

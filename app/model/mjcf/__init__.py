@@ -44,6 +44,7 @@ from app.model.mjcf.arm import servo_gains, servo_natural_frequency
 from app.model.mjcf.common import (
     CONTACT_SOLIMP,
     IMPRATIO,
+    NEVER_COLLIDES,
     contact_of,
     new_world,
     physics_timestep,
@@ -62,6 +63,7 @@ __all__ = [
     "servo_natural_frequency",
     "testbed_model",
     "testbed_spec",
+    "without_drawing",
 ]
 
 REFERENCE_START_M = (0.0, 0.0, 1.0)
@@ -110,13 +112,15 @@ def geometry_model(cfg: Config) -> mujoco.MjModel:
 
 
 def reference_spec(
-    cfg: Config, extra_mass_kg: float, extra_inertia_diag: np.ndarray
+    cfg: Config, extra_mass_kg: float, extra_inertia_diag: np.ndarray, *, drawn: bool = False
 ) -> mujoco.MjSpec:
     """The reference world: the payload on the free joint ``astro_free`` in the emulated
     gravity over the same table.
 
     extra_mass_kg: Mass welded at B's origin (the emulator's virtual mass minus the robot's) [kg].
     extra_inertia_diag: (3,) its diagonal inertia, axes of B [kg m^2].
+    drawn: keep what only draws (:func:`without_drawing`); nothing draws this world, a test
+    compares the two.
     """
     g_m_s2 = cfg.controller.gravity.g_m_s2
     spec = new_world(cfg, "mgemu_reference", g_m_s2, mujoco.mjtIntegrator.mjINT_RK4)
@@ -129,6 +133,18 @@ def reference_spec(
     payload.add_virtual_mass(base, extra_mass_kg, extra_inertia_diag)
     table.add_table_top(spec, cfg, p, contact)
     payload.add_limb_servos(spec, cfg)
+    return spec if drawn else without_drawing(spec)
+
+
+def without_drawing(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """The spec without what only draws: the geoms that collide with nothing (limb links,
+    mount, floor; their mass is in the bodies' explicit inertials) and the lights. Every
+    forward pass places each geom and light, so the reference world's RK4 (four passes a
+    step) runs ~6 % faster; its states are equal to the last bit (tests/sim/test_reference.py)."""
+    for geom in [g for g in spec.geoms if (g.contype, g.conaffinity) == NEVER_COLLIDES]:
+        spec.delete(geom)
+    for light in list(spec.lights):
+        spec.delete(light)
     return spec
 
 
