@@ -251,10 +251,24 @@ def limb_gravity_torques(
     c0_hip = u * (l0 / 2)
     c1_p, c2_p = e1 * (l1 / 2), e1 * l1 + e2 * (l2 / 2)
     c2_k = e2 * (l2 / 2)
-    yaw = np.cross(m0 * c0_hip + m1 * (u * l0 + c1_p) + m2 * (u * l0 + c2_p), g)[:, 2]
-    pitch = np.einsum("ij,ij->i", w, np.cross(m1 * c1_p + m2 * c2_p, g))
-    knee = np.einsum("ij,ij->i", w, np.cross(m2 * c2_k, g))
-    return np.column_stack([yaw, pitch, knee]).reshape(-1)
+    out = np.empty((n, 3))
+    out[:, 0] = _cross_z(m0 * c0_hip + m1 * (u * l0 + c1_p) + m2 * (u * l0 + c2_p), g)
+    out[:, 1] = _dot_cross(w, m1 * c1_p + m2 * c2_p, g)
+    out[:, 2] = _dot_cross(w, m2 * c2_k, g)
+    return out.reshape(-1)
+
+
+def _cross_z(r: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """z of r x g, rows r (n, 3), g (3,) -> (n,) (np.cross's products, without its set-up:
+    the limb sag is evaluated every cycle a plan moves the limbs)."""
+    return r[:, 0] * g[1] - r[:, 1] * g[0]
+
+
+def _dot_cross(w: np.ndarray, r: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """w . (r x g) row by row, w and r (n, 3), g (3,) -> (n,)."""
+    c0 = r[:, 1] * g[2] - r[:, 2] * g[1]
+    c1 = r[:, 2] * g[0] - r[:, 0] * g[2]
+    return w[:, 0] * c0 + w[:, 1] * c1 + w[:, 2] * _cross_z(r, g)
 
 
 def sagged_posture_rad(
