@@ -52,6 +52,7 @@ loop with its delays. Only free flight is modelled: in contact the table adds a
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -339,7 +340,14 @@ class MassBound:
 def mass_bound(cfg: Config, payload_mass_kg: float) -> MassBound:
     """The bound on the translational virtual mass of this configuration."""
     model = LoopModel.from_config(cfg)
-    return MassBound(ratio_bound(residual(model)), payload_mass_kg, model)
+    return MassBound(_kept_ratio_bound(model), payload_mass_kg, model)
+
+
+@functools.lru_cache(maxsize=64)
+def _kept_ratio_bound(model: LoopModel) -> float:
+    """ratio_bound(residual(model)), computed once per loop model (~0.1 s of root finding:
+    the previews, executions and sessions of one configuration share it)."""
+    return ratio_bound(residual(model))
 
 
 def check_masses(bound: MassBound, m: np.ndarray | list[float], live: bool = False) -> None:

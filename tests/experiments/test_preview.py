@@ -12,8 +12,10 @@ import pytest
 
 from app import cli, config
 from app.config import ESCAPE_VELOCITY_M_S, GRAVITY_PRESETS, with_values
+from app.control.plan_schedule import limb_targets_rad
+from app.engine.session import Session
 from app.experiments.plans import load_plan, plan_from_data
-from app.experiments.preview import preview_plan
+from app.experiments.preview import cycle_targets, plan_config, preview_plan, rest_targets_rad
 from app.sim.testbed import SimRig
 
 CFG = config.load()
@@ -143,3 +145,22 @@ def test_testbed_start_is_corrected_for_the_limbs_sag(plan_name: str):
     fixed = emulation_config(plan, cfg)
     gap = sagged_clearance_m(SimRig(fixed), fixed)
     assert gap == pytest.approx(plan.approach.clearance_m, abs=1e-9)
+
+
+@pytest.mark.parametrize("plan_name", ["soft_landing", "reach"])
+def test_cycle_targets_are_the_plan_at_each_cycle(plan_name: str):
+    """The emulation preview's targets, evaluated once for all cycles, are the plan's
+    targets at each cycle's session time; they are applied at the first cycle at plan time
+    >= 0 and wherever they change, and held (unchanged) at every other cycle."""
+    plan = load_plan(plan_name, CFG)
+    session = Session(plan_config(plan, CFG), keep_history=False)
+    rest = rest_targets_rad(CFG)
+    targets, changed = cycle_targets(plan, session, rest)
+    t = [session.schedule.t_begin + c * session.dt for c in range(len(targets))]
+    first = next(c for c, t_c in enumerate(t) if t_c >= 0.0)
+    assert not changed[:first].any() and changed[first]
+    for c in range(first, len(targets)):
+        np.testing.assert_array_equal(targets[c], limb_targets_rad(plan, t[c], rest))
+        if c > first:
+            assert changed[c] == (not np.array_equal(targets[c], targets[c - 1]))
+    assert 0 < changed.sum() < len(targets) / 2  # the holds apply nothing
