@@ -29,6 +29,8 @@ Choices (all in the spec, none hidden):
   with the table (contype 2 / conaffinity 1 vs the table's 1 / 1); arm geoms never collide.
 - The servo gains depend on the compiled mass matrix at home: the servos are built with unit
   gains and scaled in the compiled model (:func:`.arm.set_servo_gains`), one compile in all.
+- Nothing draws the reference world: it leaves out the geoms that collide with nothing and
+  the light (:func:`without_drawing`; the same states to the last bit, ~5 % faster).
 """
 
 from __future__ import annotations
