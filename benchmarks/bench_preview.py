@@ -8,7 +8,8 @@ from Python, ReferenceWorld.step) and the aim of issue 13: a 10 s plan in <= 0.5
 reference world, <= 2 s in emulation (scaled to the plan's duration), judged on CPU time
 because this machine is shared. The reference world is built once per configuration and
 kept (app.sim.landing_world.landing_world): its build is a row of its own, the previews
-reuse it.
+reuse it. The last row is what ``mgemu preview PLAN`` spends: both worlds one after the
+other, then the checks.
 
     python benchmarks/bench_preview.py --plan soft_landing
 """
@@ -24,7 +25,12 @@ import numpy as np
 
 from app.config import Config, load
 from app.experiments.plans import load_plan
-from app.experiments.preview import plan_config, predict_emulation, predict_reference
+from app.experiments.preview import (
+    plan_config,
+    predict_emulation,
+    predict_reference,
+    preview_plan,
+)
 from app.model.emulated import emulated_body
 from app.sim.landing_world import LandingWorld, landing_world
 from app.sim.reference import ReferenceWorld
@@ -56,8 +62,10 @@ def _python_steps(cfg: Config, duration_s: float) -> None:
 Row = tuple[Callable[[], object], str]
 
 
-def _rows(plan: Plan, cfg_p: Config, emulation: bool) -> dict[str, Row]:
-    """Label -> (what to time, the world whose aim applies, 'baseline' or 'build')."""
+def _rows(plan: Plan, cfg: Config, emulation: bool) -> dict[str, Row]:
+    """Label -> (what to time, the world whose aim applies, 'baseline', 'build' or
+    'whole'); cfg: the configuration the plan is previewed in."""
+    cfg_p = plan_config(plan, cfg)
     rows: dict[str, Row] = {
         "reference, mj_step loop in Python (baseline)": (
             lambda: _python_steps(cfg_p, plan.duration_s),
@@ -73,6 +81,10 @@ def _rows(plan: Plan, cfg_p: Config, emulation: bool) -> dict[str, Row]:
         rows["emulation preview (testbed + controller)"] = (
             lambda: predict_emulation(plan, cfg_p),
             "emulation",
+        )
+        rows["mgemu preview: both worlds and the checks"] = (
+            lambda: preview_plan(plan, cfg),
+            "whole",
         )
     return rows
 
@@ -93,7 +105,7 @@ def main() -> None:
         "runs; aims on CPU time"
     )
     base = None
-    for label, (fn, world) in _rows(plan, cfg_p, not args.no_emulation).items():
+    for label, (fn, world) in _rows(plan, cfg, not args.no_emulation).items():
         wall, cpu = _median_times(fn, args.repeat)
         base = base or cpu
         line = f"  {label:45s} wall {wall:6.3f} s  cpu {cpu:6.3f} s  {cpu / base:5.2f}x baseline"
