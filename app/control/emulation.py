@@ -40,7 +40,7 @@ from app.control.virtual_body import (
 from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
 from app.maths.rotations import quat_to_matrix
 from app.maths.se3 import SE3
-from app.model.astro import posture_com_shift_B, sagged_posture_rad
+from app.model.astro import posture_com_shift_B, rest_posture_rad, sagged_posture_rad
 from app.model.limb_gravity import limb_load_gravity_W
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
 from app.model.pa10 import PA10Kinematics
@@ -176,7 +176,7 @@ class EmulationController:
         g_B = quat_to_matrix(self.virtual.state.quat_W).T @ self._limb_gravity_W
         shift_B = posture_com_shift_B(robot, sagged_posture_rad(robot, q, g_B))
         if self.cfg.controller.compensation.payload_com_S_m is not None:
-            rest = np.tile(np.radians(robot.limbs.posture_deg), robot.limbs.count)
+            rest = rest_posture_rad(robot)
             shift_B = shift_B - posture_com_shift_B(robot, sagged_posture_rad(robot, rest, g_B))
         shift_S = self.mount.T_F_S.R.T @ (self.mount.T_F_B.R @ shift_B)
         p = self.payload

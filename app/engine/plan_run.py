@@ -38,6 +38,7 @@ from app.control.link import ArrivalClock, Link, LinkParams
 from app.control.plan_schedule import limb_targets_rad
 from app.engine.session import Session
 from app.errors import EmulatorError
+from app.model.astro import rest_posture_rad
 from app.recording import channels as ch
 from app.types.execution import (
     Attachment,
@@ -185,8 +186,7 @@ class PlanRun:
         self.clock = ArrivalClock(
             [s.t_start_s for s in plan.steps], [s.duration_s for s in plan.steps], session.dt
         )
-        limbs = self.cfg.robot.limbs
-        self.rest_rad = np.radians(np.tile(limbs.posture_deg, limbs.count))
+        self.rest_rad = rest_posture_rad(self.cfg.robot)
         t_begin = session.schedule.t_begin
         self._outbox: list[tuple[float, str, int]] = [(0.0, "begin", -1)] + [
             (s.t_start_s - t_begin, "step", k) for k, s in enumerate(plan.steps)

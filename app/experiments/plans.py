@@ -39,6 +39,7 @@ from app import config, safe_yaml
 from app.config import Config
 from app.control.plan_schedule import peak_rate_rad_s
 from app.errors import ConfigError
+from app.model.astro import rest_posture_rad
 from app.types.plan import Approach, Plan, PlanStep
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
@@ -198,7 +199,7 @@ def _check_limits(step: PlanStep, q_from: np.ndarray, cfg: Config, where: str) -
 
 
 def _steps(model: PlanModel, cfg: Config, source: str) -> tuple[PlanStep, ...]:
-    q = np.radians(np.tile(cfg.robot.limbs.posture_deg, cfg.robot.limbs.count))
+    q = rest_posture_rad(cfg.robot)
     t, out = 0.0, []
     for i, s in enumerate(model.steps):
         where = f"{source}: steps[{i}]"

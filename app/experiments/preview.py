@@ -28,6 +28,7 @@ from app.control.plan_schedule import limb_target_series
 from app.engine.session import Session
 from app.experiments.preview_checks import WorldRun, events_of, metrics_of, world_checks
 from app.maths.rotations import matrix_to_quat, rot_x, rot_y, rot_z
+from app.model.astro import rest_posture_rad
 from app.model.emulated import emulated_com_velocity
 from app.model.start_pose import default_start
 from app.sim.landing_world import landing_world, start_position_W
@@ -66,8 +67,7 @@ def plan_config(plan: Plan, cfg: Config) -> Config:
 
 def rest_targets_rad(cfg: Config) -> np.ndarray:
     """The rest posture of every limb joint (3 n_limbs,) [rad]."""
-    limbs = cfg.robot.limbs
-    return np.radians(np.tile(limbs.posture_deg, limbs.count))
+    return rest_posture_rad(cfg.robot)
 
 
 def attitude_W_B(plan: Plan) -> np.ndarray:

@@ -211,6 +211,13 @@ def limb_links_moment_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.n
     return coms.sum(axis=0)
 
 
+def rest_posture_rad(robot_cfg: RobotConfig) -> np.ndarray:
+    """The rest posture of every limb joint (3 n_limbs,) [rad] (robot.limbs.posture_deg
+    per limb)."""
+    limbs = robot_cfg.limbs
+    return np.tile(np.radians(limbs.posture_deg), limbs.count)
+
+
 def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
     """How far ASTRO's centre of mass moves in B when its limbs go from the rest posture to
     q_limbs_rad (3 n_limbs,) [rad] -> (3,) [m] (zero for the probe)."""
@@ -218,7 +225,7 @@ def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.n
         return np.zeros(3)
     limbs = robot_cfg.limbs
     mass = robot_cfg.body_mass_kg + limbs.count * sum(limbs.link_masses_kg)
-    rest = np.tile(np.radians(limbs.posture_deg), limbs.count)
+    rest = rest_posture_rad(robot_cfg)
     moved = limb_links_moment_B(robot_cfg, q_limbs_rad) - limb_links_moment_B(robot_cfg, rest)
     return moved / mass
 

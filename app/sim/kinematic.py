@@ -91,7 +91,7 @@ class KinematicRig:
         else:
             self._feet_B = astro.Astro(rc).rest_feet_B()
             self._foot_radius_m = rc.limbs.foot_radius_m
-            self._q_limbs = np.tile(np.radians(rc.limbs.posture_deg), rc.limbs.count)
+            self._q_limbs = astro.rest_posture_rad(rc)
         s = cfg.surface
         self._normal_W = rot_y(math.radians(s.tilt_deg))[:, 2]
         self._top_W = np.array([s.center_m[0], s.center_m[1], s.height_m])
