@@ -5,7 +5,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from app import config
@@ -128,12 +128,28 @@ def _virtual(rng, T_W_B):
 _SIGMA = re.compile(r"sigma_min=[-+0-9.e]+")
 
 
-def _same_ik(got: IKResult, ref: IKResult):
-    """Equal to 1e-12. sigma_min is compared as sigma_min^2, the eigenvalue both compute:
-    at a singular pose (joints removed at their limits) it is rounding noise, ~1e-19, and
-    its square root differs (3e-10 against 0) though the solutions agree; for the same
-    reason the reasons' printout of it is compared only where sigma_min^2 > 1e-12."""
-    _close(got.qd, ref.qd)
+def _ik_rtol(J: np.ndarray, sigma_min: float, lam0_sq: float) -> float:
+    """Relative tolerance of the IK's joint velocities: 1e-12, or the forward-error bound of
+    the damped solve, 16 eps kappa, where it is larger. kappa = (|J|_F^2 + lambda_0^2) /
+    (sigma_min^2 + lambda_0^2) bounds the condition number of J J^T + lambda^2 I, and a
+    backward-stable solve's relative error is O(kappa eps): two correct implementations
+    differ by that much near a singularity (measured over 240,000 random cases: up to
+    3.6e-12 where kappa ~ 2e4; the bound keeps a 7x margin, and 1e-12 holds where the pose
+    is well conditioned)."""
+    kappa = (float(np.sum(J * J)) + lam0_sq) / (sigma_min * sigma_min + lam0_sq)
+    return max(1e-12, 16.0 * np.finfo(float).eps * kappa)
+
+
+def _same_ik(got: IKResult, ref: IKResult, J: np.ndarray, lam0_sq: float):
+    """Equal to 1e-12, joint velocities normwise (a linear solve's error scales with the
+    largest component, not each one) within :func:`_ik_rtol`. sigma_min is compared as
+    sigma_min^2, the eigenvalue both compute: at a singular pose (joints removed at their
+    limits) it is rounding noise, ~1e-19, and its square root differs (3e-10 against 0)
+    though the solutions agree; for the same reason the reasons' printout of it is compared
+    only where sigma_min^2 > 1e-12."""
+    rtol = _ik_rtol(J, ref.sigma_min, lam0_sq)
+    err = float(np.max(np.abs(np.asarray(got.qd) - np.asarray(ref.qd))))
+    assert err <= rtol * max(1.0, float(np.max(np.abs(ref.qd)))), (err, rtol, got.qd, ref.qd)
     assert got.scale == pytest.approx(ref.scale, rel=1e-12, abs=1e-12)
     assert got.sigma_min**2 == pytest.approx(ref.sigma_min**2, rel=1e-12, abs=1e-12)
     assert (got.limited, got.in_workspace) == (ref.limited, ref.in_workspace)
@@ -145,10 +161,13 @@ def _same_ik(got: IKResult, ref: IKResult):
 
 @SETTINGS
 @given(seed=seeds, spread=st.sampled_from([0.3, 1.0, 1.2]), fast=st.booleans())
+@example(seed=8647907, spread=1.2, fast=True)  # singular, scaled: 3.5e-12 apart (_ik_rtol)
 def test_tracking_and_ik_match_reference(ctl, seed, spread, fast):
     """Stage 3 compiled: the tracking twist and the IK solution (joint velocities, scale,
     sigma_min, the reasons: limit margins, singularity, velocity and position limits)
-    equal the reference's to 1e-12, from the middle of the range to the limits."""
+    equal the reference's to 1e-12 (the joint velocities within the damped solve's
+    conditioning where that is larger: _ik_rtol), from the middle of the range to the
+    limits."""
     rng = np.random.default_rng(seed)
     q = _random_q(rng, ctl, spread)
     stages = CompiledStages(ctl.kin, ctl.mount, ctl.tracker)
@@ -161,7 +180,7 @@ def test_tracking_and_ik_match_reference(ctl, seed, spread, fast):
     frames = ctl.kin.chain(q)
     ref = ctl.tracker.track(q, frames, virtual, ctl.mount.poses(frames.T_W_F).T_W_B)
     _close(got.twist_cmd_W, ref.twist_cmd_W)
-    _same_ik(got.ik, ref.ik)
+    _same_ik(got.ik, ref.ik, front.J_B_W, ctl.ik.lam0_sq)
 
 
 def test_ik_limit_reasons_are_exercised(ctl):
@@ -179,7 +198,8 @@ def test_ik_limit_reasons_are_exercised(ctl):
     for twist in np.vstack([np.eye(6), -np.eye(6)]):
         virtual = VirtualStep(T.p.copy(), T.quat(), 0.5 * twist, np.zeros(6), np.zeros(6), None)
         got = stages.track(q, front, virtual)
-        _same_ik(got.ik, ctl.tracker.track(q, frames, virtual, T_ref).ik)
+        ref = ctl.tracker.track(q, frames, virtual, T_ref).ik
+        _same_ik(got.ik, ref, front.J_B_W, ctl.ik.lam0_sq)
         reasons.append(got.ik.reason)
     assert any("joints 2 held at limit margin" in r for r in reasons)
 
