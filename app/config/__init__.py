@@ -75,7 +75,14 @@ from app.config.overrides import apply_override, parse_key, parse_override, with
 from app.config.paths import CONFIG_DIR, CONFIG_DIR_ENV, PACKAGE_CONFIG_DIR, config_dir
 from app.config.robot import Limb3, LimbConfig, RobotConfig, SurfaceConfig
 from app.config.root import Config
-from app.config.validation import MAX_ERROR_LINES, Key, format_path, range_of, validate
+from app.config.validation import (
+    MAX_ERROR_LINES,
+    Key,
+    boolean_hint,
+    format_path,
+    range_of,
+    validate,
+)
 from app.errors import ConfigError  # raised by load and validate: importable from here too
 
 __all__ = [
@@ -129,6 +136,7 @@ __all__ = [
     "config_dir",
     "deep_merge",
     "experiment_path",
+    "boolean_hint",
     "format_path",
     "list_experiments",
     "load",

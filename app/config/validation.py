@@ -105,6 +105,11 @@ def _bounds_text(loc: tuple[Any, ...]) -> str:
     return f" (allowed: {num(lo, '-inf')} to {num(hi, 'inf')})"
 
 
+def boolean_hint(raw: Any) -> str:
+    """The hint for a word YAML read as a boolean where a name was expected ('' otherwise)."""
+    return " (quote it: YAML reads off/on/yes/no as booleans)" if isinstance(raw, bool) else ""
+
+
 def _format_error(err: Mapping[str, Any]) -> str:
     loc = tuple(err["loc"])
     path = safe_yaml.clip(_format_loc(loc), 200)
@@ -127,8 +132,7 @@ def _format_error(err: Mapping[str, Any]) -> str:
             return f"{path}: must have {n} values, got {len(raw)}: {got}"
         return f"{path}: must have {n} values, got {got}"
     if typ == "literal_error":
-        hint = " (quote it: YAML reads off/on/yes/no as booleans)" if isinstance(raw, bool) else ""
-        return f"{path}: must be one of {ctx.get('expected')}, got {got}{hint}"
+        return f"{path}: must be one of {ctx.get('expected')}, got {got}{boolean_hint(raw)}"
     if typ == "string_pattern_mismatch":
         return f"{path}: must match {ctx.get('pattern')}, got {got}"
     msg = str(err["msg"]).removeprefix("Value error, ")

@@ -132,7 +132,9 @@ def _format(err: Any) -> str:
     msg = str(err["msg"]).removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         return f"{path}: unknown key"
-    return f"{path}: {msg}, got {safe_yaml.excerpt(err.get('input'))}"
+    raw = err.get("input")
+    hint = config.boolean_hint(raw) if err["type"] == "literal_error" else ""
+    return f"{path}: {msg}, got {safe_yaml.excerpt(raw)}{hint}"
 
 
 def _validated(data: Any, source: str) -> PlanModel:

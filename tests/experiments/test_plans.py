@@ -108,6 +108,14 @@ def test_errors_name_the_file_and_the_yaml_path(tmp_path: Path, change: dict, ma
     assert str(err.value).startswith(str(p))
 
 
+def test_a_bare_off_is_named_as_the_boolean_yaml_reads(tmp_path: Path):
+    """`delay_compensation: off` unquoted is YAML's false: the error says to quote it."""
+    p = _write(tmp_path, GOOD)
+    p.write_text(p.read_text() + "delay_compensation: off\n")
+    with pytest.raises(ConfigError, match=r"delay_compensation: .*got False \(quote it"):
+        load_plan(p, CFG)
+
+
 def test_a_plan_names_its_delay_compensation():
     """A plan's delay_compensation is the testbed's controller.delay_compensation.mode while
     it runs (the soft landing: the landing presets' predictor); without one the config's."""
