@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -14,9 +15,12 @@ EXAMPLES = ROOT / "examples"
 
 
 def run(name: str, *args: str) -> str:
+    """The example's stdout; it imports this checkout's app (PYTHONPATH: the script's own
+    folder comes first on its path, not the repository root)."""
     proc = subprocess.run(
         [sys.executable, str(EXAMPLES / name), *args],
         cwd=ROOT,
+        env=os.environ | {"PYTHONPATH": str(ROOT)},
         capture_output=True,
         text=True,
         timeout=900,
