@@ -21,6 +21,7 @@ from app.engine.plan_run import ExecutedEvaluation, PlanOutcome, PlanRun
 from app.engine.session import Session
 from app.errors import EmulatorError
 from app.experiments.preview import (
+    EmulatedCycles,
     _emulation_run,
     emulation_config,
     plan_config,
@@ -29,6 +30,7 @@ from app.experiments.preview import (
 )
 from app.experiments.preview_checks import events_of, world_checks
 from app.experiments.runner import _open_log
+from app.sim.truth import stack_truths
 from app.types.plan import Plan
 from app.types.preview import PreviewResult
 from app.types.results import LogState
@@ -53,13 +55,18 @@ def evaluate_executed(run: PlanRun) -> ExecutedEvaluation:
     ]
     recs = [r for r, _ in stepped]
     t = np.array([r.t_s for r in recs])
-    q = np.array([r.truth.q_limbs_rad for r in recs if r.truth is not None]).reshape(len(recs), -1)
-    qd = np.gradient(q, t, axis=0) if len(t) > 1 else np.zeros_like(q)
+    truth = stack_truths([r.truth for r in recs if r.truth is not None])
+    q = truth.q_limbs_rad
+    cycles = EmulatedCycles(
+        t_s=t,
+        truth=truth,
+        qd_limbs_rad_s=np.gradient(q, t, axis=0) if len(t) > 1 else np.zeros_like(q),
+        q_arm_rad=np.array([r.q_arm_true_rad for r in recs]).reshape(-1, 7),
+        wrench_S=np.array([r.wrench_raw_S for r in recs]).reshape(-1, 6),
+    )
     sup = run.session.controller.safety
     fault = sup.reason if sup.state.name == "FAULT" else None
-    world = _emulation_run(
-        run.plan, run.cfg, run.session, list(zip(recs, qd, strict=True)), run.rest_rad, fault
-    )
+    world = _emulation_run(run.plan, run.cfg, run.session, cycles, run.rest_rad, fault)
     world = dataclasses.replace(
         world, world="emulation", targets_rad=np.array([x for _, x in stepped])
     )

@@ -18,6 +18,7 @@ verdict is 'go' when all pass.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -33,8 +34,10 @@ from app.model.emulated import emulated_com_velocity
 from app.model.start_pose import default_start
 from app.sim.landing_world import landing_world, start_position_W
 from app.sim.testbed import SimRig
+from app.sim.truth import TruthTape
 from app.types.plan import Plan
 from app.types.preview import Check, PreviewResult, Trajectory, Verdict, WorldPrediction
+from app.types.telemetry import BodyTruth
 
 TRAJECTORY_DT_S = 0.01
 """Sample period of the predicted trajectories in a result [s] (the checks use every cycle)."""
@@ -161,14 +164,32 @@ def cycle_targets(plan: Plan, session: Session, rest: np.ndarray) -> tuple[np.nd
     return targets, changed
 
 
+class EmulatedCycles(NamedTuple):
+    """What an emulation gives at the end of each of its n cycles from plan time 0."""
+
+    t_s: np.ndarray
+    """(n,) cycle start times [s] (the state is the one dt later)."""
+    truth: BodyTruth
+    """The robot's ground truth, (n, ...) arrays."""
+    qd_limbs_rad_s: np.ndarray
+    """(n, 3 n_limbs) limb joint velocities [rad/s]."""
+    q_arm_rad: np.ndarray
+    """(n, 7) true arm joint angles [rad]."""
+    wrench_S: np.ndarray
+    """(n, 6) raw F/T readings [N, N m]."""
+
+
 def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
-    """The plan on a fresh simulated testbed with the emulation controller, free-running."""
+    """The plan on a fresh simulated testbed with the emulation controller, free-running;
+    the testbed's state taped at the end of every cycle from plan time 0, its ground truth
+    derived after the run (:class:`app.sim.truth.TruthTape`)."""
     cfg = emulation_config(plan, cfg)
     rig = SimRig(cfg)
-    session = Session(cfg, rig=rig, keep_history=False, truth_every_cycle=True)
+    session = Session(cfg, rig=rig, keep_history=False, truth_every_cycle=False)
     rest = rest_targets_rad(cfg)
     targets, changed = cycle_targets(plan, session, rest)
-    rows: list[tuple] = []
+    tape = TruthTape(rig.model, rig.ids, len(targets))
+    t_s, wrench_S = np.zeros(len(targets)), np.zeros((len(targets), 6))
     try:
         session.start()
         while not session.done:
@@ -178,9 +199,9 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
                 rig.set_limb_targets(q)
                 session.controller.set_limb_posture(q)
             rec = session.step()
-            if rec.t_s >= 0.0 and rec.truth is not None:
-                qd = rig.data.qvel[rig.ids.limb_dofs].copy()
-                rows.append((rec, qd))
+            if rec.t_s >= 0.0:
+                t_s[tape.n], wrench_S[tape.n] = rec.t_s, rec.wrench_raw_S
+                tape.record(rig.data)
             if session.controller.safety.state.name == "FAULT":
                 break
     finally:
@@ -188,43 +209,48 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
         rig.close()
     sup = session.controller.safety
     fault = sup.reason if sup.state.name == "FAULT" else None
-    return _emulation_run(plan, cfg, session, rows, rest, fault)
+    n = tape.n
+    cycles = EmulatedCycles(
+        t_s=t_s[:n],
+        truth=tape.truth(),
+        qd_limbs_rad_s=tape.qvel[:n, rig.ids.limb_dofs],
+        q_arm_rad=tape.qpos[:n, rig.arm_qpos],
+        wrench_S=wrench_S[:n],
+    )
+    return _emulation_run(plan, cfg, session, cycles, rest, fault)
 
 
 def _emulation_run(
     plan: Plan,
     cfg: Config,
     session: Session,
-    rows: list[tuple],
+    cycles: EmulatedCycles,
     rest: np.ndarray,
     fault: str | None,
 ) -> WorldRun:
+    """The WorldRun of an emulation's cycles (the preview's tape, or an execution's
+    records: app.experiments.execute)."""
     dt = cfg.loop.dt
-    t = np.array([r.t_s for r, _ in rows]) + dt  # the state at the end of the cycle
-    truth = [r.truth for r, _ in rows]
-    twist = np.array([b.twist_B_W for b in truth]).reshape(-1, 6)
-    feet = np.array([b.foot_force_W for b in truth])
-    vcom = np.array([b.vcom_W for b in truth]).reshape(-1, 3)
-    q_arm = np.array([r.q_arm_true_rad for r, _ in rows]).reshape(-1, 7)
+    t = cycles.t_s + dt  # the state at the end of the cycle
+    truth, q_arm = cycles.truth, cycles.q_arm_rad
+    twist, feet = truth.twist_B_W, truth.foot_force_W
     flange = np.array(
         [session.controller.poses(q).T_W_F.p for q in q_arm[:: max(1, int(0.01 / dt))]]
     ).reshape(-1, 3)
     return WorldRun(
         world="emulation",
         t_s=t,
-        p_B_W=np.array([b.p_B_W for b in truth]).reshape(-1, 3),
-        quat_W_B=np.array([b.quat_W_B for b in truth]).reshape(-1, 4),
+        p_B_W=truth.p_B_W,
+        quat_W_B=truth.quat_W_B,
         v_B_W=twist[:, :3],
         w_B_W=twist[:, 3:],
-        q_limbs_rad=np.array([b.q_limbs_rad for b in truth]).reshape(len(rows), -1),
-        qd_limbs_rad_s=np.array([qd for _, qd in rows]).reshape(len(rows), -1),
+        q_limbs_rad=truth.q_limbs_rad,
+        qd_limbs_rad_s=cycles.qd_limbs_rad_s,
         targets_rad=limb_target_series(plan, t - dt, rest),
-        vcom_W=emulated_com_velocity(session.body, vcom, twist[:, :3]),
-        contact_force_W=feet.sum(axis=1) if feet.size else np.zeros((0, 3)),
-        in_contact=(np.linalg.norm(feet, axis=-1) > 0).any(axis=-1)
-        if feet.size
-        else np.zeros(0, bool),
-        wrench_S=np.array([r.wrench_raw_S for r, _ in rows]).reshape(-1, 6),
+        vcom_W=emulated_com_velocity(session.body, truth.vcom_W, twist[:, :3]),
+        contact_force_W=feet.sum(axis=1),
+        in_contact=(np.linalg.norm(feet, axis=-1) > 0).any(axis=-1),
+        wrench_S=cycles.wrench_S,
         q_arm_rad=q_arm,
         p_flange_W=flange,
         fault=fault,

@@ -1,6 +1,7 @@
 r"""The simulated PA10's servo interface: encoders going out, a lagged command coming in.
 
-Pure numpy on preallocated arrays (nothing is allocated per cycle). Everything the
+Pure numpy on preallocated arrays (nothing is allocated per cycle; the encoders' cycle is
+one compiled function, :func:`_encode`, numba, like :mod:`app.sim.sensor_model`). Everything the
 controller sees of the simulated arm passes through :class:`ArmInterface`:
 
 - **Encoders** (:class:`EncoderModel`, ``arm.encoders``): each control cycle the true
@@ -22,6 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from app.config import Config, EncoderConfig
 
@@ -45,29 +47,24 @@ class EncoderModel:
         """(7,) reported (quantized) joint angles [rad]."""
         self.qd_rad_s = np.zeros(N_JOINTS)
         """(7,) reported joint velocities [rad/s]."""
+        self._resolution = self.resolution_rad if enc.enabled else 0.0
+        """The count the angles are rounded to [rad] (0: none)."""
         self._q_prev = np.zeros(N_JOINTS)
         self._qd_filt = np.zeros(N_JOINTS)
-        self._scratch = np.zeros(N_JOINTS)
         self._noise = np.zeros((NOISE_BLOCK, N_JOINTS))
+        self._no_noise = np.zeros(N_JOINTS)
         self._row = NOISE_BLOCK
         self._rng = np.random.default_rng(self._seed)
+        load_kernels()
 
     def reset(self, q_true_rad: np.ndarray) -> None:
         """Start at rest at these true angles [rad] (filter and noise stream restarted)."""
         self._rng = np.random.default_rng(self._seed)
         self._row = NOISE_BLOCK
-        self._quantize(q_true_rad, self._q_prev)
+        _quantize(q_true_rad, self._resolution, self._q_prev)
         self.q_rad[:] = self._q_prev
         self._qd_filt[:] = 0.0
         self.qd_rad_s[:] = 0.0
-
-    def _quantize(self, q_rad: np.ndarray, out: np.ndarray) -> None:
-        if self.enabled and self.resolution_rad > 0.0:
-            np.divide(q_rad, self.resolution_rad, out=out)
-            np.rint(out, out=out)
-            out *= self.resolution_rad
-        else:
-            out[:] = q_rad
 
     def sample(self, q_true_rad: np.ndarray, qd_true_rad_s: np.ndarray) -> None:
         """One cycle: update q_rad and qd_rad_s from the plant's true state [rad, rad/s]."""
@@ -75,22 +72,18 @@ class EncoderModel:
             self.q_rad[:] = q_true_rad
             self.qd_rad_s[:] = qd_true_rad_s
             return
-        self._quantize(q_true_rad, self.q_rad)
-        d = self._scratch
-        np.subtract(self.q_rad, self._q_prev, out=d)
-        d *= self.inv_dt
-        d -= self._qd_filt
-        d *= self.alpha
-        self._qd_filt += d
-        self._q_prev[:] = self.q_rad
-        self.qd_rad_s[:] = self._qd_filt
+        noise = self._no_noise
         if self.noise_rad_s > 0.0:
             if self._row >= NOISE_BLOCK:
                 self._rng.standard_normal(out=self._noise)
                 self._noise *= self.noise_rad_s
                 self._row = 0
-            self.qd_rad_s += self._noise[self._row]
+            noise = self._noise[self._row]
             self._row += 1
+        _encode(
+            q_true_rad, self._resolution, self.inv_dt, self.alpha, noise,
+            self.q_rad, self._q_prev, self._qd_filt, self.qd_rad_s,
+        )  # fmt: skip
 
 
 class ServoCommandPath:
@@ -139,3 +132,51 @@ class ArmInterface:
             cfg.arm.servo.velocity_time_constant_s,
             dt,
         )
+
+
+_loaded = False
+
+
+def load_kernels() -> None:
+    """Load (or compile) the kernels once per process, before any cycle needs them."""
+    global _loaded
+    if not _loaded:
+        z = np.zeros(N_JOINTS)
+        _quantize(z, 1.0, z.copy())
+        _encode(z, 1.0, 1.0, 1.0, z, z.copy(), z.copy(), z.copy(), z.copy())
+        _loaded = True
+
+
+@njit(cache=True, error_model="numpy")
+def _quantize(
+    q_rad: np.ndarray, resolution_rad: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """Angles q_rad rounded to the nearest count of resolution_rad (0: as they are) into
+    out."""
+    for i in range(q_rad.shape[0]):
+        q = q_rad[i]
+        out[i] = np.rint(q / resolution_rad) * resolution_rad if resolution_rad > 0.0 else q
+
+
+@njit(cache=True, error_model="numpy")
+def _encode(
+    q_true: np.ndarray,
+    resolution_rad: float,
+    inv_dt: float,
+    alpha: float,
+    noise: np.ndarray,
+    q_out: np.ndarray,
+    q_prev: np.ndarray,
+    qd_filt: np.ndarray,
+    qd_out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """One cycle of :meth:`EncoderModel.sample` (module docstring): q_out the quantized
+    angles, qd_filt += alpha ((q_out - q_prev) / dt - qd_filt), qd_out = qd_filt + noise,
+    q_prev = q_out."""
+    _quantize(q_true, resolution_rad, q_out)
+    for i in range(q_true.shape[0]):
+        d = (q_out[i] - q_prev[i]) * inv_dt
+        f = qd_filt[i] + (d - qd_filt[i]) * alpha
+        qd_filt[i] = f
+        q_prev[i] = q_out[i]
+        qd_out[i] = f + noise[i]

@@ -5,7 +5,7 @@ sensor: B is on a free joint, gravity is ``controller.gravity.g_m_s2``. An extra
 at B's origin stands for the emulator's virtual mass (the caller picks it: virtual mass minus
 the robot's own, :func:`app.model.emulated.emulated_body`); a negative one is taken off the
 robot's base, so the world's robot has the virtual mass m itself.
-:func:`read_body_truth` is shared with the testbed.
+:func:`app.sim.truth.read_body_truth` is shared with the testbed.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from app.errors import EmulatorError
 from app.maths.rotations import quat_to_matrix
 from app.model import mjcf
 from app.model.astro import payload_properties
+from app.sim.truth import read_body_truth
 from app.types.telemetry import BodyTruth
 
 EXTRA_MASS_TOL_KG = 1e-9
@@ -88,57 +89,6 @@ def set_limb_targets(
         return False
     data.ctrl[ids.limb_servos] = ids.limb_controls(model, q_rad)
     return True
-
-
-def foot_forces_W(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> np.ndarray:
-    """Table contact force ON each foot, in W [N] -> (n_feet, 3) (from the last step)."""
-    out = np.zeros((len(ids.foot_geoms), 3))
-    f6 = np.zeros(6)
-    for c in range(data.ncon):
-        con = data.contact[c]
-        g1, g2 = int(con.geom[0]), int(con.geom[1])
-        if ids.table_geom not in (g1, g2) or con.efc_address < 0:
-            continue
-        foot = g2 if g1 == ids.table_geom else g1
-        hit = np.flatnonzero(ids.foot_geoms == foot)
-        if hit.size == 0:
-            continue
-        mujoco.mj_contactForce(model, data, c, f6)
-        f_on_geom2_W = con.frame.reshape(3, 3).T @ f6[:3]  # frame rows: normal, t1, t2
-        out[hit[0]] += f_on_geom2_W if foot == g2 else -f_on_geom2_W
-    return out
-
-
-def read_body_truth(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> BodyTruth:
-    """Ground truth of the robot at the current qpos/qvel (contact forces: last step).
-
-    Recomputes kinematics, com and subtree velocities (cheap; mj_step refreshes them anyway).
-    The com is the real robot's: the reference world's extra point mass at B is taken out
-    (or, when it was taken off the base, put back), so ``emulated_com_velocity`` applies
-    to the testbed and the reference alike.
-    """
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    mujoco.mj_comVel(model, data)
-    mujoco.mj_subtreeVel(model, data)
-    b = ids.base_body
-    vel6 = np.zeros(6)
-    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY, b, vel6, 0)
-    mass = model.body_subtreemass[b]
-    com, vcom = data.subtree_com[b].copy(), data.subtree_linvel[b].copy()
-    m_e = ids.extra_mass_kg
-    if m_e != 0.0:
-        com = (mass * com - m_e * data.xpos[b]) / (mass - m_e)
-        vcom = (mass * vcom - m_e * vel6[3:]) / (mass - m_e)
-    return BodyTruth(
-        p_B_W=data.xpos[b].copy(),
-        quat_W_B=data.xquat[b].copy(),
-        twist_B_W=np.concatenate([vel6[3:], vel6[:3]]),
-        q_limbs_rad=data.qpos[ids.limb_qpos].copy(),
-        foot_force_W=foot_forces_W(model, data, ids),
-        com_W=com,
-        vcom_W=vcom,
-    )
 
 
 def apply_wrench_at_origin(data: mujoco.MjData, body: int, wrench_W: np.ndarray) -> None:

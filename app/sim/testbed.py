@@ -33,8 +33,9 @@ from app.model import mjcf
 from app.model.start_pose import default_start
 from app.sim.arm_interface import ArmInterface
 from app.sim.limb_gravity import LimbGravityCompensation
-from app.sim.reference import RobotIds, apply_wrench_at_origin, read_body_truth
+from app.sim.reference import RobotIds, apply_wrench_at_origin
 from app.sim.sensor_model import SensorModel
+from app.sim.truth import read_body_truth
 from app.types.rig import ArmState, DriverHealth, RigTruth, WrenchSample
 
 LEVEL_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -48,6 +49,15 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
 """MuJoCo warnings after which it has reset the state: the run cannot go on."""
+
+
+def _span(idx: np.ndarray, what: str) -> slice:
+    """The slice of consecutive indices idx (each group lies in order in the model, so the
+    rig reads and writes MuJoCo's arrays through views)."""
+    lo = int(idx[0])
+    if not np.array_equal(idx, np.arange(lo, lo + len(idx))):
+        raise EmulatorError(f"{what}: the model's indices {idx.tolist()} are not consecutive")
+    return slice(lo, lo + len(idx))
 
 
 class SimArm:
@@ -72,9 +82,9 @@ class SimArm:
         r = self._rig
         enc = self.interface.encoders
         if reset:
-            enc.reset(r.data.qpos[r.arm_qpos])
+            enc.reset(r.q_arm_rad)
         else:
-            enc.sample(r.data.qpos[r.arm_qpos], r.data.qvel[r.arm_dofs])
+            enc.sample(r.q_arm_rad, r.qd_arm_rad_s)
         self._t_s = float(r.data.time)
 
     def read(self) -> ArmState:
@@ -105,7 +115,8 @@ class SimArm:
         return None
 
     def next_applied(self) -> np.ndarray:
-        """Advance the command path by one control cycle; the servo's setpoint now."""
+        """Advance the command path by one control cycle; the servo's setpoint now (a view,
+        valid until the next call)."""
         return self.interface.command_path.step(self.latest)
 
 
@@ -150,14 +161,18 @@ class SimRig:
         self.model = mjcf.testbed_model(cfg)
         self.data = mujoco.MjData(self.model)
         d = self.data
-        self.qpos, self.qvel, self._ctrl, self._sensordata = d.qpos, d.qvel, d.ctrl, d.sensordata
-        """Views of MuJoCo's arrays, read and written in place (they live as long as data)."""
+        self._ctrl = d.ctrl
+        """MuJoCo's arrays are read and written in place, through views (they live as long as
+        data)."""
         self._warnings = tuple(d.warning[w] for w in _DIVERGENCE_WARNINGS)
         """MuJoCo's counters of the warnings after which it reset the state (live views)."""
         m = self.model
         joints = [m.joint(f"arm_j{j + 1}").id for j in range(7)]
         self.arm_qpos = np.array([m.jnt_qposadr[j] for j in joints])
         self.arm_dofs = np.array([m.jnt_dofadr[j] for j in joints])
+        self.q_arm_rad = d.qpos[_span(self.arm_qpos, "arm joint angles")]
+        self.qd_arm_rad_s = d.qvel[_span(self.arm_dofs, "arm joint velocities")]
+        """(7,) the arm's true joint angles [rad] and velocities [rad/s] (views of data)."""
         self.ids = RobotIds.of(m, cfg)
         self._limb_gravity = LimbGravityCompensation.of(m, self.ids, cfg)
         """The limb servos' gravity feed-forward (app.sim.limb_gravity; None: off)."""
@@ -168,15 +183,25 @@ class SimRig:
         self._kp = np.array([m.actuator_gainprm[a, 0] for a in act_ids])
         self._ctrl_v = np.array([m.actuator(f"arm_servo_v{j + 1}").id for j in range(7)])
         self._ctrl_p = np.array(act_ids)
+        self._servo_v = d.ctrl[_span(self._ctrl_v, "arm velocity servos")]
+        self._servo_p = d.ctrl[_span(self._ctrl_p, "arm position servos")]
+        """Views of the controls of both halves of the arm's PI servos."""
         f_adr, t_adr = m.sensor("ft_force").adr[0], m.sensor("ft_torque").adr[0]
         self._sens_idx = np.r_[f_adr : f_adr + 3, t_adr : t_adr + 3]
+        self._ft = d.sensordata[_span(self._sens_idx, "F/T sensor")]
+        """(6,) view of the F/T sensor's force and torque of the last step (MuJoCo's sign)."""
+        self._ft_steps = np.zeros((self.substeps, 6))
+        """The F/T readings of each physics step of a control cycle."""
+        self._mean_sign = -1.0 / self.substeps
+        """Their mean, sign flipped (true_wrench_S)."""
         self._base = self.ids.base_body
         self._ik = DifferentialIK.from_config(cfg.arm)
         self._T_F_base = self._flange_to_base()
         self._wrench_ext_W = np.zeros(6)
         self._wrench_S = np.zeros(6)
         """The sensor's true wrench: its mean over the last control cycle (ATI, in S)."""
-        self._wrench_sum = np.zeros(6)
+        self._push = False
+        """An external push is on (apply_external_wrench_W)."""
         self.cycle = 0
         self.arm = SimArm(self)
         self.sensor = SimSensor(self)
@@ -192,27 +217,35 @@ class SimRig:
             self.reset(default_start(self.cfg))
 
     def advance(self, dt_s: float) -> float:
-        """Run dt_s of simulation (whole control cycles); sample the sensor each cycle."""
+        """Run dt_s of simulation (whole control cycles); sample the sensor each cycle.
+
+        The limb servos' gravity feed-forward (the base's attitude) and a push (B's origin
+        and com) read MuJoCo's kinematics, which mj_step leaves at the state its last step
+        started from: they are refreshed at the start of each cycle, so what the cycle
+        applies does not depend on whether the ground truth (which refreshes them too) was
+        read in between."""
         n = int(round(dt_s / self.dt))
         if n < 1 or abs(n * self.dt - dt_s) > 1e-9:
             raise EmulatorError(
                 f"advance({dt_s}): must be a multiple of the control period {self.dt}"
             )
         m, d = self.model, self.data
-        push = bool(self._wrench_ext_W.any())
-        sens, idx, total = self._sensordata, self._sens_idx, self._wrench_sum
-        limb_gravity = self._limb_gravity
+        push, ft, steps = self._push, self._ft, self._ft_steps
+        limb_gravity, substeps = self._limb_gravity, range(self.substeps)
+        fresh = limb_gravity is not None or push
         for _ in range(n):
             self.set_servo(self.arm.next_applied())
+            if fresh:  # the kinematics of the state now (after mj_step: of the step's start)
+                mujoco.mj_kinematics(m, d)
             if limb_gravity is not None:
                 limb_gravity.apply(self._limb_u, d)
-            total[:] = 0.0
-            for _ in range(self.substeps):
+            for k in substeps:
                 if push:
                     self._apply_external()
                 mujoco.mj_step(m, d)
-                total += sens[idx]
-            np.multiply(total, -1.0 / self.substeps, out=self._wrench_S)
+                steps[k] = ft
+            np.add.reduce(steps, axis=0, out=self._wrench_S)
+            self._wrench_S *= self._mean_sign
             self.cycle += 1
             self.arm.sample()
             self.sensor.acquire()
@@ -233,7 +266,7 @@ class SimRig:
         self.truth_reads += 1
         return RigTruth(
             robot=read_body_truth(self.model, self.data, self.ids),
-            q_arm_rad=self.data.qpos[self.arm_qpos].copy(),
+            q_arm_rad=self.q_arm_rad.copy(),
             p_feet_W=self.data.geom_xpos[self.ids.foot_geoms].copy(),
         )
 
@@ -248,8 +281,8 @@ class SimRig:
     # ------------------------------------------------------------------ plant access
     def set_servo(self, qd_rad_s: np.ndarray) -> None:
         """Velocity setpoint of both halves of each joint's PI servo [rad/s]."""
-        self._ctrl[self._ctrl_v] = qd_rad_s
-        self._ctrl[self._ctrl_p] = qd_rad_s
+        self._servo_v[:] = qd_rad_s
+        self._servo_p[:] = qd_rad_s
 
     def true_wrench_S(self) -> np.ndarray:
         """Wrench the payload applies to the sensor, about ft_site, in S (ATI) [N, N m]:
@@ -263,7 +296,8 @@ class SimRig:
     def apply_external_wrench_W(self, wrench_W: np.ndarray) -> bool:
         """External push (force [N], torque [N m]) at B's origin, in W, until changed."""
         self._wrench_ext_W = np.asarray(wrench_W, dtype=float).reshape(6).copy()
-        if not self._wrench_ext_W.any():
+        self._push = bool(self._wrench_ext_W.any())
+        if not self._push:
             self.data.xfrc_applied[self._base] = 0.0
         return True
 
@@ -295,8 +329,9 @@ class SimRig:
         d.qpos[self.arm_qpos] = self._start_angles(SE3.from_quat(quat_W_B, p_B_W_start))
         self._settle_limbs()
         self._preload_servo()
-        self._wrench_S = -self._sensordata[self._sens_idx]  # still: every step reads this
+        self._wrench_S = -self._ft  # still: every step reads this
         self._wrench_ext_W = np.zeros(6)
+        self._push = False
         self.arm.clear()
         self.set_servo(np.zeros(7))
         self.cycle = 0

@@ -1,6 +1,9 @@
 """Ground truth costs a kinematics pass and the contact forces: the session reads it only
 when a recorder, the history or the caller uses it."""
 
+import numpy as np
+import pytest
+
 from app import config
 from app.engine.session import Session
 
@@ -41,3 +44,25 @@ def test_history_gets_truth_every_cycle():
     assert s.rig.truth_reads == len(recs)  # type: ignore[attr-defined]
     assert all(r.truth is not None for r in recs)
     assert len(s.history.truth) == sum(r.t_s >= 0.0 for r in recs)
+
+
+@pytest.mark.parametrize(
+    ("experiment", "until_s"), [("astro_landing", 0.05), ("impedance_case1", 0.6)]
+)
+def test_reading_the_truth_changes_no_physics(experiment: str, until_s: float):
+    """The records are the same bit for bit whether the session reads the rig's ground
+    truth every cycle or never: the limb servos' gravity feed-forward (astro_landing) and a
+    push (impedance_case1's pulse) see the state of the cycle either way, not the
+    kinematics a truth read happened to leave."""
+    cfg = config.load(experiment, ["experiment.reference=false"])
+    runs = []
+    for every in (True, False):
+        s = Session(cfg, keep_history=False, truth_every_cycle=every)
+        s.start()
+        data = s.rig.data  # type: ignore[attr-defined]
+        states = []
+        while s.t_s < until_s:
+            r = s.step()
+            states.append(np.r_[data.qpos, data.qvel, r.wrench_raw_S, r.qd_cmd_rad_s])
+        runs.append(np.array(states))
+    np.testing.assert_array_equal(runs[0], runs[1])

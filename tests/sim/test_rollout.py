@@ -12,9 +12,10 @@ from app.maths.rotations import matrix_to_quat
 from app.model.emulated import emulated_body
 from app.model.start_pose import default_start
 from app.sim.landing_world import LandingCase, LandingWorld
-from app.sim.reference import ReferenceWorld, foot_forces_W
+from app.sim.reference import ReferenceWorld
 from app.sim.rollout import roll_landings
 from app.sim.testbed import SimRig
+from app.sim.truth import foot_forces_W
 
 G_ITOKAWA = 8.7e-5
 
