@@ -268,12 +268,12 @@ class Session:
         ws = self.rig.sensor.read()
         raw = ws.wrench_S if ws is not None else np.full(6, np.nan)
         self._phase_inputs(t, arm.q_rad, raw)
-        pulse = self.schedule.pulse(t)
         sch = self.schedule
         pulse_on = sch.pulse_start_s <= t < sch.pulse_end_s
         if pulse_on != self._pulse_on:  # the rigs and the controller hold it until changed
             self._pulse_on = pulse_on
             self._pulse_to_reference = True
+            pulse = sch.pulse(t)
             if not self.rig.apply_external_wrench_W(pulse):
                 self.controller.external_W = pulse
         out = self.controller.update(arm, ws, self.rig.health(), t)
@@ -283,8 +283,8 @@ class Session:
         truth = self.rig.truth() if self.truth_every_cycle else None
         ref = None
         if self.reference is not None and self.controller.mode == "emulate":
-            if self._pulse_to_reference:
-                self.reference.apply_external_wrench_W(pulse)
+            if self._pulse_to_reference:  # the pulse as it has been since it changed
+                self.reference.apply_external_wrench_W(sch.pulse(t))
                 self._pulse_to_reference = False
             self.reference.step(self.dt)
             ref = self.reference.truth()

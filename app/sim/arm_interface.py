@@ -1,7 +1,7 @@
 r"""The simulated PA10's servo interface: encoders going out, a lagged command coming in.
 
-Pure numpy on preallocated arrays (nothing is allocated per cycle; the encoders' cycle is
-one compiled function, :func:`_encode`, numba, like :mod:`app.sim.sensor_model`). Everything the
+Preallocated arrays (nothing is allocated per cycle), each cycle one compiled function
+(numba, like :mod:`app.sim.sensor_model`): :func:`_encode`, :func:`_command_step`. Everything the
 controller sees of the simulated arm passes through :class:`ArmInterface`:
 
 - **Encoders** (:class:`EncoderModel`, ``arm.encoders``): each control cycle the true
@@ -100,7 +100,7 @@ class ServoCommandPath:
         self._head = 0
         self.setpoint_rad_s = np.zeros(N_JOINTS)
         """(7,) velocity setpoint at the joint servo this cycle [rad/s]."""
-        self._scratch = np.zeros(N_JOINTS)
+        load_kernels()
 
     def clear(self) -> None:
         """Zero every command in flight and the lag's state."""
@@ -110,13 +110,9 @@ class ServoCommandPath:
     def step(self, command_rad_s: np.ndarray) -> np.ndarray:
         """Queue this cycle's command [rad/s] (7,); the servo setpoint for the cycle now
         starting (a view, valid until the next step)."""
-        self._ring[self._head] = command_rad_s
-        self._head = (self._head + 1) % len(self._ring)
-        arrived = self._ring[self._head]  # the command of latency_cycles ago
-        d = self._scratch
-        np.subtract(arrived, self.setpoint_rad_s, out=d)
-        d *= self.gain
-        self.setpoint_rad_s += d
+        self._head = _command_step(
+            self._ring, self._head, command_rad_s, self.gain, self.setpoint_rad_s
+        )
         return self.setpoint_rad_s
 
 
@@ -144,6 +140,7 @@ def load_kernels() -> None:
         z = np.zeros(N_JOINTS)
         _quantize(z, 1.0, z.copy())
         _encode(z, 1.0, 1.0, 1.0, z, z.copy(), z.copy(), z.copy(), z.copy())
+        _command_step(np.zeros((1, N_JOINTS)), 0, z, 1.0, z.copy())
         _loaded = True
 
 
@@ -180,3 +177,18 @@ def _encode(
         qd_filt[i] = f
         q_prev[i] = q_out[i]
         qd_out[i] = f + noise[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _command_step(
+    ring: np.ndarray, head: int, command: np.ndarray, gain: float, setpoint: np.ndarray
+) -> int:  # pragma: no cover - compiled
+    """One cycle of :meth:`ServoCommandPath.step`: command into ring[head], the command of
+    latency_cycles ago (the next row) through the lag, setpoint += gain (arrived -
+    setpoint); returns the next head."""
+    head_next = (head + 1) % ring.shape[0]
+    for i in range(command.shape[0]):
+        ring[head, i] = command[i]
+    for i in range(command.shape[0]):
+        setpoint[i] += (ring[head_next, i] - setpoint[i]) * gain
+    return head_next

@@ -48,23 +48,17 @@ class SensorModel:
         self._noisy = bool(np.any(self.noise_std > 0))
         self.bias = np.asarray(sensor_cfg.bias_S, dtype=float)
         """(6,) offset the simulated electronics add (exercises tare and calibration)."""
+        self._params = np.array([self.bias, self._inv_resolution, self.resolution, self.range])
+        """(4, 6) bias, 1 / resolution, resolution, range: the kernel's constants."""
         self._rng = np.random.default_rng(sensor_cfg.seed)
-        self._noise_block = np.zeros((0, 6))
-        self._noise_row = 0
+        self._noise_block = np.zeros((NOISE_BLOCK, 6))
+        self._noise_row = NOISE_BLOCK
         self._fifo = np.zeros((self.delay_samples + 1, 6))
         """Ring of the true wrenches over the delay (row _slot is written next)."""
         self._slot = -1
         """-1 before the first sample."""
-        self._no_noise = np.zeros(6)
+        self._no_noise = np.zeros((1, 6))
         load_kernel()
-
-    def _noise(self) -> np.ndarray:
-        """Next (6,) noise sample; drawn in blocks of NOISE_BLOCK for speed."""
-        if self._noise_row >= len(self._noise_block):
-            self._noise_block = self._rng.standard_normal((NOISE_BLOCK, 6)) * self.noise_std
-            self._noise_row = 0
-        self._noise_row += 1
-        return self._noise_block[self._noise_row - 1]
 
     def measure(self, true_wrench_S: np.ndarray) -> SensorReading:
         """One sample from the true wrench in S [N, N m] -> (measured wrench, status)."""
@@ -72,12 +66,16 @@ class SensorModel:
         if self._slot < 0:  # the FIFO starts full of the first wrench
             self._fifo[:] = w_true
             self._slot = 0
-        noise = self._noise() if self._noisy else self._no_noise
+        noise, row = self._no_noise, 0
+        if self._noisy:  # the next row of a block of NOISE_BLOCK draws (faster than one)
+            if self._noise_row >= NOISE_BLOCK:
+                self._rng.standard_normal(out=self._noise_block)
+                self._noise_block *= self.noise_std
+                self._noise_row = 0
+            noise, row = self._noise_block, self._noise_row
+            self._noise_row += 1
         out = np.empty(6)
-        status = _electronics(
-            w_true, self._fifo, self._slot, noise, self.bias, self._inv_resolution,
-            self.resolution, self.range, out,
-        )  # fmt: skip
+        status = _electronics(w_true, self._fifo, self._slot, noise, row, self._params, out)
         self._slot = (self._slot + 1) % len(self._fifo)
         return SensorReading(out, status)
 
@@ -89,8 +87,9 @@ def load_kernel() -> None:
     """Load (or compile) the kernel once per process, before any cycle needs it."""
     global _loaded
     if not _loaded:
-        z = np.ones(6)
-        _electronics(z, np.zeros((1, 6)), 0, z, z, z, z, z, np.zeros(6))
+        _electronics(
+            np.ones(6), np.zeros((1, 6)), 0, np.zeros((1, 6)), 0, np.ones((4, 6)), np.zeros(6)
+        )
         _loaded = True
 
 
@@ -100,21 +99,21 @@ def _electronics(
     fifo: np.ndarray,
     slot: int,
     noise: np.ndarray,
-    bias: np.ndarray,
-    inv_resolution: np.ndarray,
-    resolution: np.ndarray,
-    range_: np.ndarray,
+    row: int,
+    params: np.ndarray,
     out: np.ndarray,
 ) -> int:  # pragma: no cover - compiled
     """Steps 1-4 of the module docstring into out (6,); returns the status word.
 
     fifo: (delay + 1, 6) ring of true wrenches; this one goes to row ``slot`` and the one
-    ``delay`` samples old is read from the next row."""
+    ``delay`` samples old is read from the next row. noise[row]: this sample's noise (6,).
+    params: (4, 6) bias, 1 / resolution, resolution, range."""
     fifo[slot] = w_true
     old = fifo[(slot + 1) % fifo.shape[0]]
+    bias, inv_resolution, resolution, range_ = params[0], params[1], params[2], params[3]
     status = 0
     for i in range(6):
-        w = np.rint(((old[i] + noise[i]) + bias[i]) * inv_resolution[i]) * resolution[i]
+        w = np.rint(((old[i] + noise[row, i]) + bias[i]) * inv_resolution[i]) * resolution[i]
         if abs(w) >= range_[i]:
             status |= STATUS_SATURATED | (1 << (STATUS_AXIS_SHIFT + i))
             w = min(max(w, -range_[i]), range_[i])

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from app.config import Config
 from app.control.ik import DifferentialIK
@@ -49,6 +50,20 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
 )
 """MuJoCo warnings after which it has reset the state: the run cannot go on."""
+
+
+_HEALTHY = DriverHealth.healthy()
+
+
+@njit(cache=True)
+def _scaled_sum(rows: np.ndarray, scale: float, out: np.ndarray) -> None:  # pragma: no cover
+    """out = scale * (sum of rows (k, n), first to last) (n,) (compiled: a cycle's mean of
+    its physics steps' F/T readings)."""
+    for i in range(rows.shape[1]):
+        acc = 0.0
+        for k in range(rows.shape[0]):
+            acc += rows[k, i]
+        out[i] = acc * scale
 
 
 def _span(idx: np.ndarray, what: str) -> slice:
@@ -123,8 +138,10 @@ class SimArm:
 class SimSensor:
     """The F/T sensor: wrench the payload applies to the tool side, about ft_site, in S."""
 
-    def __init__(self, rig: SimRig) -> None:
+    def __init__(self, rig: SimRig, true_wrench_S: np.ndarray) -> None:
+        """true_wrench_S: the rig's true wrench (6,) [N, N m], updated in place each cycle."""
         self._rig = rig
+        self._true_S = true_wrench_S
         self.model = SensorModel(rig.cfg.sensor, rig.dt)
         self.sample: WrenchSample | None = None
         self._seq = 0
@@ -135,7 +152,7 @@ class SimSensor:
 
     def acquire(self) -> None:
         """Take one sample of the current true wrench through the sensor model."""
-        reading = self.model.measure(self._rig.true_wrench_S())
+        reading = self.model.measure(self._true_S)
         self.sample = WrenchSample(
             float(self._rig.data.time), reading.wrench_S, self._seq, reading.status
         )
@@ -194,6 +211,7 @@ class SimRig:
         """The F/T readings of each physics step of a control cycle."""
         self._mean_sign = -1.0 / self.substeps
         """Their mean, sign flipped (true_wrench_S)."""
+        _scaled_sum(self._ft_steps, 1.0, np.zeros(6))  # compiled (or loaded) before a cycle
         self._base = self.ids.base_body
         self._ik = DifferentialIK.from_config(cfg.arm)
         self._T_F_base = self._flange_to_base()
@@ -204,7 +222,7 @@ class SimRig:
         """An external push is on (apply_external_wrench_W)."""
         self.cycle = 0
         self.arm = SimArm(self)
-        self.sensor = SimSensor(self)
+        self.sensor = SimSensor(self, self._wrench_S)
         self._started = False
         self._bad_qacc = 0
         self.truth_reads = 0
@@ -244,8 +262,7 @@ class SimRig:
                     self._apply_external()
                 mujoco.mj_step(m, d)
                 steps[k] = ft
-            np.add.reduce(steps, axis=0, out=self._wrench_S)
-            self._wrench_S *= self._mean_sign
+            _scaled_sum(steps, self._mean_sign, self._wrench_S)
             self.cycle += 1
             self.arm.sample()
             self.sensor.acquire()
@@ -272,7 +289,7 @@ class SimRig:
 
     def health(self) -> DriverHealth:
         """The simulated links never lose a record."""
-        return DriverHealth.healthy()
+        return _HEALTHY
 
     def close(self) -> None:
         """Stop the arm."""
@@ -329,7 +346,7 @@ class SimRig:
         d.qpos[self.arm_qpos] = self._start_angles(SE3.from_quat(quat_W_B, p_B_W_start))
         self._settle_limbs()
         self._preload_servo()
-        self._wrench_S = -self._ft  # still: every step reads this
+        np.negative(self._ft, out=self._wrench_S)  # still: every step reads this
         self._wrench_ext_W = np.zeros(6)
         self._push = False
         self.arm.clear()
