@@ -52,11 +52,15 @@ def quat_conj(q: ArrayLike) -> np.ndarray:
     return np.array((w, -x, -y, -z))
 
 
+def _unit(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) / |(w, x, y, z)|."""
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * inv, x * inv, y * inv, z * inv
+
+
 def quat_normalize(q: ArrayLike) -> np.ndarray:
     """Unit quaternion q / |q|."""
-    w, x, y, z = _floats(q, 4, "quaternion")
-    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    return np.array((w * inv, x * inv, y * inv, z * inv))
+    return np.array(_unit(*_floats(q, 4, "quaternion")))
 
 
 def quat_exp(rotvec: ArrayLike) -> np.ndarray:
@@ -87,7 +91,7 @@ def quat_log(q: ArrayLike) -> np.ndarray:
 
 def quat_to_matrix(q: ArrayLike) -> np.ndarray:
     """Rotation matrix (3, 3) of a unit quaternion (normalized first)."""
-    w, x, y, z = quat_normalize(q).tolist()
+    w, x, y, z = _unit(*_floats(q, 4, "quaternion"))
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -116,8 +120,8 @@ def matrix_to_quat(R: ArrayLike) -> np.ndarray:
     else:
         s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
         q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
-    out = quat_normalize(q)
-    return -out if out[0] < 0.0 else out
+    w, x, y, z = _unit(*q)
+    return np.array((-w, -x, -y, -z) if w < 0.0 else (w, x, y, z))
 
 
 def matrix_to_rotvec(R: ArrayLike) -> np.ndarray:

@@ -22,6 +22,8 @@ limbs really exchanged with the base (tests/experiments/test_limb_momentum.py).
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 from numba import njit
@@ -112,7 +114,7 @@ class SimArm:
     def command(self, qd_rad_s: np.ndarray) -> None:
         """Joint velocity command [rad/s] (7,); reaches the servo latency_cycles later."""
         qd = np.array(qd_rad_s, dtype=float).reshape(7)
-        if not np.isfinite(qd).all():
+        if not all(map(math.isfinite, qd.tolist())):
             raise EmulatorError(f"arm command must be finite, got {qd}")
         self.latest = qd
 

@@ -28,6 +28,8 @@ from app.types.telemetry import BodyTruth
 if TYPE_CHECKING:
     from app.sim.reference import RobotIds
 
+_XBODY = mujoco.mjtObj.mjOBJ_XBODY
+
 
 def foot_forces_W(
     model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds, out: np.ndarray | None = None
@@ -75,7 +77,7 @@ def _kinematics_into(
     mujoco.mj_comVel(model, data)
     mujoco.mj_subtreeVel(model, data)
     b = ids.base_body
-    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_XBODY, b, vel6, 0)
+    mujoco.mj_objectVelocity(model, data, _XBODY, b, vel6, 0)
     p_B_W[:] = data.xpos[b]
     quat_W_B[:] = data.xquat[b]
     com_W[:] = data.subtree_com[b]
