@@ -9,7 +9,7 @@ Two ways to one truth, sharing their maths:
   after the run (:meth:`TruthTape.truth`, a :class:`~app.types.telemetry.BodyTruth` whose
   arrays have a leading axis of rows). A preview then pays a copy per cycle, not a truth.
 
-Both run the same MuJoCo passes on the same state (:func:`_kinematics_into`) and the same
+Both run the same MuJoCo passes on the same state (:class:`_Kinematics`) and the same
 numpy on their results (:func:`_body_truth`), so the tape's rows are the per-cycle truths
 bit for bit (tests/sim/test_truth.py).
 """
@@ -58,34 +58,41 @@ def foot_forces_W(
     return out
 
 
-def _kinematics_into(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    ids: RobotIds,
-    p_B_W: np.ndarray,
-    quat_W_B: np.ndarray,
-    vel6: np.ndarray,
-    com_W: np.ndarray,
-    vcom_W: np.ndarray,
-) -> None:
-    """MuJoCo's kinematics, com and subtree velocities at data's qpos/qvel (cheap; mj_step
-    refreshes them anyway), read into B's position (3,) [m], attitude (4,), velocity (6,)
-    (angular, linear of B's origin; W) [rad/s, m/s] and its subtree's com and com velocity
-    (3,) [m, m/s]."""
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    mujoco.mj_comVel(model, data)
-    mujoco.mj_subtreeVel(model, data)
-    b = ids.base_body
-    mujoco.mj_objectVelocity(model, data, _XBODY, b, vel6, 0)
-    p_B_W[:] = data.xpos[b]
-    quat_W_B[:] = data.xquat[b]
-    com_W[:] = data.subtree_com[b]
-    vcom_W[:] = data.subtree_linvel[b]
+class _Kinematics:
+    """MuJoCo's kinematics, com and subtree velocities at a data's qpos/qvel (cheap; mj_step
+    refreshes them anyway), read out for the robot's base B (data's rows bound once)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> None:
+        self.model, self.data, self.base = model, data, ids.base_body
+        b = ids.base_body
+        self._rows = (data.xpos[b], data.xquat[b], data.subtree_com[b], data.subtree_linvel[b])
+
+    def into(
+        self,
+        p_B_W: np.ndarray,
+        quat_W_B: np.ndarray,
+        vel6: np.ndarray,
+        com_W: np.ndarray,
+        vcom_W: np.ndarray,
+    ) -> None:
+        """B's position (3,) [m], attitude (4,), velocity (6,) (angular, linear of B's
+        origin; W) [rad/s, m/s] and its subtree's com and com velocity (3,) [m, m/s] at
+        the data's state, into the arrays given."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        mujoco.mj_objectVelocity(m, d, _XBODY, self.base, vel6, 0)
+        xpos, xquat, com, vcom = self._rows
+        p_B_W[:] = xpos
+        quat_W_B[:] = xquat
+        com_W[:] = com
+        vcom_W[:] = vcom
 
 
 class _Readout(NamedTuple):
-    """:func:`_kinematics_into`'s read-outs, (..., k) arrays."""
+    """:meth:`_Kinematics.into`'s read-outs, (..., k) arrays."""
 
     p_B_W: np.ndarray
     quat_W_B: np.ndarray
@@ -106,7 +113,7 @@ def _body_truth(
     q_limbs_rad: np.ndarray,
     foot_force_W: np.ndarray,
 ) -> BodyTruth:
-    """The truth of :func:`_kinematics_into`'s read-outs (..., k), any leading axes.
+    """The truth of :meth:`_Kinematics.into`'s read-outs (..., k), any leading axes.
 
     The com is the real robot's: the reference world's extra point mass at B is taken out
     (or, when it was taken off the base, put back), so ``emulated_com_velocity`` applies
@@ -130,7 +137,7 @@ def _body_truth(
 def read_body_truth(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> BodyTruth:
     """Ground truth of the robot at the current qpos/qvel (contact forces: last step)."""
     r = _Readout.empty()
-    _kinematics_into(model, data, ids, *r)
+    _Kinematics(model, data, ids).into(*r)
     feet = foot_forces_W(model, data, ids)
     return _body_truth(model, ids, r, data.qpos[ids.limb_qpos], feet)
 
@@ -174,10 +181,11 @@ class TruthTape:
         what :func:`read_body_truth` gives at that state."""
         m, n, ids = self.model, self.n, self.ids
         data = mujoco.MjData(m)
+        into = _Kinematics(m, data, ids).into
         r = _Readout.empty(n)
         qpos, qvel = data.qpos, data.qvel
         for q, qd, row in zip(self.qpos[:n], self.qvel[:n], zip(*r, strict=True), strict=True):
             qpos[:] = q
             qvel[:] = qd
-            _kinematics_into(m, data, ids, *row)
+            into(*row)
         return _body_truth(m, ids, r, self.qpos[:n, ids.limb_qpos], self.foot_force_W[:n])
