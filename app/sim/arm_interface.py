@@ -1,8 +1,8 @@
 r"""The simulated PA10's servo interface: encoders going out, a lagged command coming in.
 
-Preallocated arrays (nothing is allocated per cycle), each cycle one compiled function
-(numba, like :mod:`app.sim.sensor_model`): :func:`_encode`, :func:`_command_step`. Everything the
-controller sees of the simulated arm passes through :class:`ArmInterface`:
+Preallocated arrays, nothing allocated per cycle; each part's cycle is one compiled function
+(numba, like :mod:`app.sim.sensor_model`): :func:`_encode`, :func:`_command_step`. Everything
+the controller sees of the simulated arm passes through :class:`ArmInterface`:
 
 - **Encoders** (:class:`EncoderModel`, ``arm.encoders``): each control cycle the true
   joint angle is quantized to ``resolution_rad`` (round to the nearest count); the

@@ -55,6 +55,7 @@ _DIVERGENCE_WARNINGS = (
 
 
 _HEALTHY = DriverHealth.healthy()
+"""What the simulated links report every cycle (frozen: one instance serves them all)."""
 
 
 @njit(cache=True)
