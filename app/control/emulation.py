@@ -79,14 +79,19 @@ class ControllerOutput:
         return self.passivity.as_extra() if self.passivity is not None else {}
 
 
-def joint_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
+def joint_estimator_from_config(
+    cfg: Config, compiled: bool = False
+) -> JointAccelerationSmoother | None:
     """The arm's joint accelerations at the F/T sample's age, for the force predictor
     (None in other modes): a window of half-width
-    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay."""
+    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay.
+    compiled: the smoother's compiled update."""
     if cfg.controller.delay_compensation.mode != "predictor":
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
-    return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps))
+    return JointAccelerationSmoother(
+        cfg.loop.dt, smoother_half_width(delay_steps), compiled=compiled
+    )
 
 
 class EmulationController:
@@ -123,7 +128,7 @@ class EmulationController:
         bound = checked_mass_bound(cfg, self.payload.mass_kg)
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
-        self.estimator = joint_estimator_from_config(cfg)
+        self.estimator = joint_estimator_from_config(cfg, compiled)
         """Joint accelerations at the F/T sample's age for the force predictor (None in
         other modes)."""
         self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None

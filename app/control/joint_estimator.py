@@ -49,6 +49,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.control import kernels
+
 N_JOINTS = 7
 MIN_HALF_WIDTH = 5
 """Smallest half-width h of the window [cycles]: below it quantization noise dominates."""
@@ -82,51 +84,65 @@ class JointAccelerationSmoother:
     :func:`quadratic_acceleration_weights`.
     """
 
-    def __init__(self, dt: float, half_width: int) -> None:
-        """dt: control period [s]. half_width: h [cycles] (>= 1); the estimate is h old."""
+    def __init__(
+        self, dt: float, half_width: int, size: int = N_JOINTS, compiled: bool = False
+    ) -> None:
+        """dt: control period [s]. half_width: h [cycles] (>= 1); the estimate is h old.
+        size: values per sample (the arm's 7 joints). compiled: update with
+        :func:`app.control.kernels.smoother_update` (the same maths, compiled) instead of
+        the numpy reference below."""
         self.half_width = int(half_width)
         self.weights = quadratic_acceleration_weights(self.half_width, dt)
         n = len(self.weights)
         self.span_s = (n - 1) * dt
         """Time the window covers [s]."""
         self._tol_s = 0.25 * dt
-        self._q = np.zeros((n, N_JOINTS))
+        self._compiled = bool(compiled)
+        if self._compiled:
+            kernels.load()
+        self._q = np.zeros((n, int(size)))
         self._t = np.zeros(n)
         self._w = np.zeros(n)
         self._x = np.zeros(n)
-        self._head = 0
-        self._count = 0
-        self._t_first = 0.0
-        self.qdd_rad_s2 = np.zeros(N_JOINTS)
-        """(7,) joint accelerations at the window's mean time, about h cycles ago
+        self._state = np.zeros(kernels.SMOOTH_STATE)
+        """The ring's next slot, its sample count, the first sample's time [s]."""
+        self.qdd_rad_s2 = np.zeros(int(size))
+        """(size,) joint accelerations at the window's mean time, about h cycles ago
         [rad/s^2] (0 until the window is covered)."""
 
     def reset(self) -> None:
         """Forget the window (it reads 0 until it is covered again)."""
-        self._count = 0
-        self._head = 0
+        self._state[:] = 0.0
         self.qdd_rad_s2[:] = 0.0
 
     def update(self, q_rad: np.ndarray, t_s: float) -> np.ndarray:
-        """Add the arm's sample of angles [rad] (7,) taken at t_s [s] (a repeated time
-        stamp is ignored); the accelerations about h cycles ago."""
-        n = len(self._t)
-        if self._count:
-            last = self._t[(self._head - 1) % n]
-            if abs(t_s - last) < self._tol_s:
+        """Add the arm's sample of angles [rad] (size,) taken at t_s [s] (a repeated time
+        stamp is ignored); the accelerations about h cycles ago (the same array, updated
+        in place)."""
+        if self._compiled:
+            kernels.smoother_update(
+                self._q, self._t, self._state, q_rad, t_s, self.span_s, self._tol_s,
+                self.qdd_rad_s2,
+            )  # fmt: skip
+            return self.qdd_rad_s2
+        n, state = len(self._t), self._state
+        head, count = int(state[kernels.SMOOTH_HEAD]), int(state[kernels.SMOOTH_COUNT])
+        if count:
+            if abs(t_s - self._t[(head - 1) % n]) < self._tol_s:
                 return self.qdd_rad_s2
         else:
-            self._t_first = t_s
-        self._q[self._head] = q_rad
-        self._t[self._head] = t_s
-        self._head = (self._head + 1) % n
-        self._count = min(self._count + 1, n)
-        if t_s - self._t_first < self.span_s - self._tol_s:
+            state[kernels.SMOOTH_T_FIRST] = t_s
+        self._q[head] = q_rad
+        self._t[head] = t_s
+        count = min(count + 1, n)
+        state[kernels.SMOOTH_HEAD] = (head + 1) % n
+        state[kernels.SMOOTH_COUNT] = count
+        if t_s - state[kernels.SMOOTH_T_FIRST] < self.span_s - self._tol_s:
             return self.qdd_rad_s2
         w, x = self._w, self._x
         np.greater_equal(self._t, t_s - self.span_s - self._tol_s, out=w)
-        if self._count < n:
-            w[self._count :] = 0.0  # the ring is filled from slot 0
+        if count < n:
+            w[count:] = 0.0  # the ring is filled from slot 0
         m0 = float(w.sum())
         if m0 < 3.0:
             return self.qdd_rad_s2

@@ -5,6 +5,8 @@ Every stage of one cycle that the reference Python code (:mod:`app.model.pa10`,
 :mod:`app.control.ik`) does with small numpy temporaries and Python floats runs here as
 one compiled function on fixed-size float64 arrays, writing into arrays the caller owns:
 
+0. :func:`smoother_update`: the joint accelerations at the F/T sample's age
+   (:mod:`app.control.joint_estimator`);
 1. :func:`front_end`: forward kinematics (the DH chain), the mount's sensor and base
    poses, the compensated contact wrench at B and the Jacobian of B;
 2. :func:`admittance_step`: eq. (1)'s linear step and the orientation update;
@@ -182,6 +184,79 @@ def _quat_to_matrix(q: np.ndarray, R: np.ndarray) -> None:  # pragma: no cover
     R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     R[1, 0], R[1, 1], R[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
     R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+
+
+# ---------------------------------------------------------------------- stage 0
+
+SMOOTH_HEAD = 0
+"""Smoother state (SMOOTH_STATE,): the ring's next slot, ..."""
+SMOOTH_COUNT = 1
+"""... the samples in it, ..."""
+SMOOTH_T_FIRST = 2
+"""... and the time of the first sample since the reset [s]."""
+SMOOTH_STATE = 3
+
+
+@njit(cache=True, error_model="numpy")
+def smoother_update(
+    q_ring: np.ndarray,
+    t_ring: np.ndarray,
+    state: np.ndarray,
+    q: np.ndarray,
+    t_s: float,
+    span_s: float,
+    tol_s: float,
+    qdd: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """JointAccelerationSmoother.update: the sample q (size,) at t_s [s] enters the ring
+    (q_ring (n, size), t_ring (n,), state (SMOOTH_STATE,)) unless its time stamp repeats
+    the last one; once the window is covered qdd (size,) becomes 2 c2 of the least-squares
+    quadratic over the samples inside it (in place; unchanged otherwise)."""
+    n, size = q_ring.shape
+    head, count = int(state[SMOOTH_HEAD]), int(state[SMOOTH_COUNT])
+    if count > 0:
+        if abs(t_s - t_ring[(head - 1) % n]) < tol_s:
+            return
+    else:
+        state[SMOOTH_T_FIRST] = t_s
+    for i in range(size):
+        q_ring[head, i] = q[i]
+    t_ring[head] = t_s
+    count = min(count + 1, n)
+    state[SMOOTH_HEAD] = (head + 1) % n
+    state[SMOOTH_COUNT] = count
+    if t_s - state[SMOOTH_T_FIRST] < span_s - tol_s:
+        return
+    lo = t_s - span_s - tol_s  # the window; the ring is filled from slot 0
+    m0 = 0.0
+    t_sum = 0.0
+    for j in range(count):
+        if t_ring[j] >= lo:
+            m0 += 1.0
+            t_sum += t_ring[j]
+    if m0 < 3.0:
+        return
+    t_mean = t_sum / m0
+    m1 = m2 = m3 = m4 = 0.0
+    for j in range(count):
+        if t_ring[j] >= lo:
+            x = t_ring[j] - t_mean
+            x2 = x * x
+            m1 += x
+            m2 += x2
+            m3 += x * x2
+            m4 += x2 * x2
+    c0, c1, c2 = m1 * m3 - m2 * m2, m1 * m2 - m0 * m3, m0 * m2 - m1 * m1
+    det = m2 * c0 + m3 * c1 + m4 * c2
+    r0, r1, r2 = c0 / det, c1 / det, c2 / det
+    for i in range(size):
+        qdd[i] = 0.0
+    for j in range(count):
+        if t_ring[j] >= lo:
+            x = t_ring[j] - t_mean
+            c = 2.0 * (x * (r1 + r2 * x) + r0)  # acceleration = 2 c2
+            for i in range(size):
+                qdd[i] += c * q_ring[j, i]
 
 
 # ---------------------------------------------------------------------- stage 1
@@ -559,6 +634,8 @@ def load() -> None:
     if _loaded:
         return
     q, raw = np.zeros(N_JOINTS), np.zeros(6)
+    smoother_update(np.zeros((3, N_JOINTS)), np.zeros(3), np.zeros(SMOOTH_STATE), q, 0.0, 1.0,
+                    0.1, np.zeros(N_JOINTS))  # fmt: skip
     geom, payload = np.zeros(GEOM_SIZE), np.zeros(PAYLOAD_SIZE)
     front = np.zeros(FRONT_SIZE)
     front_end(q, raw, geom, payload, front)

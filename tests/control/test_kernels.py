@@ -13,6 +13,7 @@ from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.compiled_cycle import CompiledStages
 from app.control.emulation import EmulationController
 from app.control.ik import IKResult
+from app.control.joint_estimator import JointAccelerationSmoother
 from app.control.virtual_body import VirtualStep
 from app.control.wrench import PayloadModel, contact_wrench_B_W
 from app.maths.rotations import quat_normalize
@@ -245,3 +246,34 @@ def test_whole_controller_matches_reference(seed, mode, feedforward, inertial):
         assert a.extra.keys() == b.extra.keys()
         for k in a.extra:
             assert a.extra[k] == pytest.approx(b.extra[k], rel=1e-10, abs=1e-12)
+
+
+@SETTINGS
+@given(
+    seed=seeds,
+    half_width=st.integers(1, 12),
+    size=st.sampled_from([1, 3, 7]),
+    repeat_every=st.integers(0, 4),
+    drop=st.floats(0.0, 0.3),
+)
+def test_smoother_update_matches_reference(seed, half_width, size, repeat_every, drop):
+    """The joint-acceleration smoother compiled follows the reference sample for sample:
+    the same accelerations to 1e-12 of their scale (sum_j |w_j q_j|) over a random
+    sequence of angles with repeated time stamps, missing samples, jittered times and a
+    reset, for any half-width and sample size."""
+    dt = 1e-3
+    ref, fast = (JointAccelerationSmoother(dt, half_width, size, compiled=c) for c in (False, True))
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-2.0, 2.0, size)
+    t = 0.0
+    scale = np.sum(np.abs(ref.weights)) * 3.0  # |q| stays below ~3 rad
+    for k in range(6 * half_width + 20):
+        if k == 4 * half_width + 5:
+            ref.reset()
+            fast.reset()
+        if not (repeat_every and k % repeat_every == 0):  # else the same state again
+            t += dt * (1 + int(rng.random() < drop)) + rng.normal(0, 0.02 * dt)
+            q = q + rng.normal(0, 1e-3, size)
+        a, b = ref.update(q, t), fast.update(q, t)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_array_equal(fast._state, ref._state)
