@@ -211,6 +211,9 @@ class AdmittanceState:
     """(6,) displacement from the reference [m] and rotation vector log(q q0^-1) [rad]."""
     t_steps: int
     """Steps taken since reset."""
+    accel_W: np.ndarray
+    """(6,) acceleration over the step that led here, (v_n - v_{n-1}) / dt [m/s^2,
+    rad/s^2] (zero after a reset)."""
 
 
 class AdmittanceController:
@@ -287,7 +290,12 @@ class AdmittanceController:
         self._t_steps = 0
         self._energy_J: float | None = None
         self._state = AdmittanceState(
-            p_W=p0.copy(), quat_W=self._quat.copy(), v_W=twist0, dx=np.zeros(6), t_steps=0
+            p_W=p0.copy(),
+            quat_W=self._quat.copy(),
+            v_W=twist0,
+            dx=np.zeros(6),
+            t_steps=0,
+            accel_W=np.zeros(6),
         )
 
     def step(self, q_W: np.ndarray) -> AdmittanceState:
@@ -299,16 +307,19 @@ class AdmittanceController:
                 f"input wrench q_W is not finite: {q.tolist()}; the step was not taken"
             )
         if self._compiled:
-            out = np.empty(12)
+            out = np.empty(kernels.ADM_SIZE)
             self._quat = self._quat.copy()  # earlier states keep theirs
             self._energy_J = kernels.admittance_step(
-                self._M, self._u, self._quat, self._quat0_inv, self._rotation, self._mK, out
-            )
+                self._M, self._u, self._quat, self._quat0_inv, self._rotation, self._mK,
+                self._p0, self._dt, out,
+            )  # fmt: skip
             self._t_steps += 1
             self._state = AdmittanceState(
-                self._p0 + out[:3], self._quat, out[6:], out[:6], self._t_steps
-            )
+                out[kernels.ADM_P :], self._quat, out[kernels.ADM_V : kernels.ADM_ACCEL],
+                out[: kernels.ADM_V], self._t_steps, out[kernels.ADM_ACCEL : kernels.ADM_P],
+            )  # fmt: skip
             return self._state
+        v_before = self._u[6:12].copy()
         out = self._M @ self._u  # [dx_n (6), v_n (6)], a fresh array the state may share
         if self._rotation:  # out[3:6] - dx[3:6]: this step's rotation-vector increment
             delta = quat_exp(out[3:6] - self._u_state[3:6])
@@ -316,8 +327,9 @@ class AdmittanceController:
             out[3:6] = quat_log(quat_mul(self._quat, self._quat0_inv))
         self._u_state[:] = out
         self._t_steps += 1
+        accel = (out[6:] - v_before) / self._dt
         self._state = AdmittanceState(
-            self._p0 + out[:3], self._quat, out[6:], out[:6], self._t_steps
+            self._p0 + out[:3], self._quat, out[6:], out[:6], self._t_steps, accel
         )
         return self._state
 

@@ -10,8 +10,6 @@ views into one fresh block per stage and cycle: safe to keep).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from app.control import kernels as k
@@ -24,17 +22,32 @@ from app.model.mount import Mount, MountPoses
 from app.model.pa10 import ArmFrames, PA10Kinematics
 
 
-class FrontEnd(NamedTuple):
-    """Stage 1's results for one cycle."""
+class FrontEnd:
+    """Stage 1's results for one cycle (views into the kernel's fresh output block)."""
 
-    frames: ArmFrames
-    poses: MountPoses
-    wrench_B_W: np.ndarray
-    """(6,) compensated contact wrench at B in W [N, N m]."""
-    J_B_W: np.ndarray
-    """(6, 7) geometric Jacobian of B in W (stages 2 and 3)."""
-    block: np.ndarray
-    """The kernel's output block (read by stage 3's kernel)."""
+    __slots__ = ("block", "poses", "wrench_B_W", "J_B_W")
+
+    def __init__(self, block: np.ndarray) -> None:
+        """block: a :func:`~app.control.kernels.front_end` output (FRONT_SIZE,)."""
+        self.block = block
+        """The kernel's output block (read by stage 3's kernel)."""
+        F = block[k.FRONT_F : k.FRONT_S].reshape(3, 4)
+        S = block[k.FRONT_S : k.FRONT_B].reshape(3, 4)
+        B = block[k.FRONT_B : k.FRONT_WRENCH].reshape(3, 4)
+        self.poses = MountPoses(
+            SE3(F[:, :3], F[:, 3]), SE3(S[:, :3], S[:, 3]), SE3(B[:, :3], B[:, 3])
+        )
+        """Flange, sensor and base poses in W."""
+        self.wrench_B_W = block[k.FRONT_WRENCH : k.FRONT_J]
+        """(6,) compensated contact wrench at B in W [N, N m]."""
+        self.J_B_W = block[k.FRONT_J : k.FRONT_SIZE].reshape(6, k.N_JOINTS)
+        """(6, 7) geometric Jacobian of B in W (stages 2 and 3)."""
+
+    @property
+    def frames(self) -> ArmFrames:
+        """Frames 0..7 of the arm in W (built on use: the cycle itself needs none)."""
+        rows = self.block[k.FRONT_ROWS : k.FRONT_S].reshape(8, 3, 4)
+        return ArmFrames(rows[:7, :, 2], rows[:7, :, 3], self.poses.T_W_F, rows.reshape(8, 12))
 
 
 def geometry_params(kin: PA10Kinematics, mount: Mount) -> np.ndarray:
@@ -69,15 +82,7 @@ class CompiledStages:
             self._payload = payload
         block = np.empty(k.FRONT_SIZE)
         k.front_end(q, raw_S, self._geom, self._payload_params, block)
-        rows = block[k.FRONT_ROWS : k.FRONT_S].reshape(8, 3, 4)
-        S = block[k.FRONT_S : k.FRONT_B].reshape(3, 4)
-        B = block[k.FRONT_B : k.FRONT_WRENCH].reshape(3, 4)
-        flange = rows[7]
-        T_W_F = SE3(flange[:, :3], flange[:, 3])
-        frames = ArmFrames(rows[:7, :, 2], rows[:7, :, 3], T_W_F, rows.reshape(8, 12))
-        poses = MountPoses(T_W_F, SE3(S[:, :3], S[:, 3]), SE3(B[:, :3], B[:, 3]))
-        J = block[k.FRONT_J : k.FRONT_SIZE].reshape(6, 7)
-        return FrontEnd(frames, poses, block[k.FRONT_WRENCH : k.FRONT_J], J, block)
+        return FrontEnd(block)
 
     def track(self, q: np.ndarray, front: FrontEnd, virtual: VirtualStep) -> Tracking:
         """Tracking twist and differential IK of B (one kernel)."""

@@ -295,8 +295,8 @@ class EmulationController:
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
-            frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
-            measured = ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, front.J_B_W)
+            poses, w_B = front.poses, front.wrench_B_W
+            measured = ArmMeasurement(None, poses, arm.qd_rad_s, qdd, front.J_B_W)
             virtual = self.virtual.step(w_B, measured)
             tracking = stages.track(arm.q_rad, front, virtual)
         else:

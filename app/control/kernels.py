@@ -38,6 +38,8 @@ N_JOINTS = 7
 
 FRONT_ROWS = 0
 """front_end output: frames 0..7 as [R | p] rows (8, 12) ..."""
+FRONT_F = 84
+"""... (the flange pose [R | p], frame 7, the last of them) ..."""
 FRONT_S = 96
 """... the sensor pose [R | p] (12) ..."""
 FRONT_B = 108
@@ -342,6 +344,14 @@ def front_end(
 # ---------------------------------------------------------------------- stage 2
 
 
+ADM_DX = 0
+ADM_V = 6
+ADM_ACCEL = 12
+ADM_P = 18
+"""admittance_step output: dx (6), v (6), the acceleration over the step (6), p_W (3)."""
+ADM_SIZE = 21
+
+
 @njit(cache=True, error_model="numpy")
 def admittance_step(
     M: np.ndarray,
@@ -350,12 +360,15 @@ def admittance_step(
     quat0_inv: np.ndarray,
     rotation: bool,
     mK: np.ndarray,
+    p0: np.ndarray,
+    dt: float,
     out: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    """Eq. (1)'s step: out (12,) = M (12, 18) u (18,) = [dx_n, v_n]; with rotation the
+    """Eq. (1)'s step: out[:12] = M (12, 18) u (18,) = [dx_n, v_n]; with rotation the
     orientation quat (4,) advances in place and out[3:6] becomes log(quat quat0^-1); u's
-    state part becomes out (AdmittanceController.step). Returns the energy of the new
-    state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K)."""
+    state part becomes out[:12], then out[12:18] = (v_n - v_{n-1}) / dt and out[18:21] =
+    p0 + dx_n[:3] (AdmittanceController.step; out (ADM_SIZE,)). Returns the energy of the
+    new state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K)."""
     for i in range(12):
         acc = 0.0
         for j in range(18):
@@ -370,7 +383,11 @@ def admittance_step(
         quat[:] = tmp
         _quat_mul(quat, quat0_inv, tmp)
         _quat_log(tmp, out, 3)
-    u[:12] = out
+    for i in range(6):
+        out[ADM_ACCEL + i] = (out[ADM_V + i] - u[ADM_V + i]) / dt
+    for i in range(3):
+        out[ADM_P + i] = p0[i] + out[i]
+    u[:12] = out[:12]
     ev = 0.0
     ex = 0.0
     for i in range(6):
@@ -641,7 +658,7 @@ def load() -> None:
     front_end(q, raw, geom, payload, front)
     quat = np.array([1.0, 0.0, 0.0, 0.0])
     admittance_step(np.zeros((12, 18)), np.zeros(18), quat, quat.copy(), True, np.zeros(12),
-                    np.zeros(12))  # fmt: skip
+                    np.zeros(3), 1e-3, np.zeros(ADM_SIZE))  # fmt: skip
     virt = np.zeros(VIRT_SIZE)
     virt[3] = 1.0
     params = np.zeros(IK_SIZE)

@@ -49,6 +49,7 @@ that sag by default (:mod:`app.sim.limb_gravity`, ``robot.limbs.gravity_compensa
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -79,8 +80,8 @@ RAMP_REDISCRETIZE_CYCLES = 10
 class ArmMeasurement(NamedTuple):
     """What the arm's joints say this cycle, through forward kinematics."""
 
-    frames: ArmFrames
-    """Frames 0..7 of the arm in W."""
+    frames: ArmFrames | None
+    """Frames 0..7 of the arm in W (None: J_B_W is given)."""
     poses: MountPoses
     """Flange, sensor and base poses in W."""
     qd_rad_s: np.ndarray
@@ -98,6 +99,7 @@ class ArmMeasurement(NamedTuple):
         ``frames`` (stage 2 calls it once per cycle)."""
         if self.J_B_W is not None:
             return self.J_B_W
+        assert self.frames is not None, "ArmMeasurement needs frames or J_B_W"
         return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.T_W_B.p)
 
 
@@ -334,14 +336,12 @@ class VirtualBody:
             v = s.twist_W
             quat = rot.quat_mul(rot.quat_exp(v[3:] * self.dt), s.quat_W)
             self._state = VirtualStep(s.p_W + v[:3] * self.dt, quat, v, s.dx, np.zeros(6), None)
-        elif self.mode == "emulate" and bool(np.all(np.isfinite(wrench_B_W))):
+        elif self.mode == "emulate" and all(map(math.isfinite, wrench_B_W.tolist())):
             self._advance_ramp()
             adm = self.admittance
-            v_before = adm.state.v_W
             q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm)
             st = adm.step(q_in)
-            accel = (st.v_W - v_before) / self.dt
-            self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, accel, reading)
+            self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, st.accel_W, reading)
         else:  # holding, or no usable wrench: stay, nothing accelerates
             self._state = VirtualStep(s.p_W, s.quat_W, s.twist_W, s.dx, np.zeros(6), None)
         return self._state

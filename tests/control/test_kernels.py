@@ -112,7 +112,7 @@ def test_admittance_step_matches_reference(seed, mkc, rotation, exact):
         states.append((ref.step(q), fast.step(q)))
         assert fast.energy() == pytest.approx(ref.energy(), rel=1e-12, abs=1e-12)
     for r, f in states:  # earlier states are snapshots: later steps did not change them
-        for name in ("p_W", "quat_W", "v_W", "dx"):
+        for name in ("p_W", "quat_W", "v_W", "dx", "accel_W"):
             _close(getattr(f, name), getattr(r, name))
         assert f.t_steps == r.t_steps
 
