@@ -107,7 +107,7 @@ class EmulationController:
         self.dt = cfg.loop.dt
         self.kin = PA10Kinematics.from_config(cfg.arm)
         self.mount = mount_from_config(cfg)
-        self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg))
+        self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg), compiled)
         self.payload = self.payload_model(cfg)
         self._com_rest_S = self.payload.com_S.copy()
         self._posture: np.ndarray | None = None

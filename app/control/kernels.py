@@ -641,6 +641,55 @@ def track_ik(
     info[5] = removed
 
 
+# ---------------------------------------------------------------------- safety
+
+SAFETY_WRENCH = 0
+SAFETY_JOINTS = 6
+SAFETY_WS_MIN = 13
+SAFETY_WS_MAX = 16
+SAFETY_TIP_SPEED = 19
+SAFETY_QD = 20
+"""limits_hold parameters: |wrench_S| limits (6), joint stops (7), workspace box min (3)
+and max (3), tip speed, joint velocity limits with their tolerance (7)."""
+SAFETY_SIZE = 27
+
+
+@njit(cache=True, error_model="numpy")
+def limits_hold(
+    wrench_S: np.ndarray,
+    q: np.ndarray,
+    p_flange_W: np.ndarray,
+    tip_speed_m_s: float,
+    qd_cmd: np.ndarray,
+    lim: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """True when the array checks of app.control.safety.violation all hold (the wrench,
+    joint, workspace, tip speed and joint velocity limits; a NaN or a wrong length
+    fails): the reference then has no message of them to give."""
+    if wrench_S.shape[0] != 6 or q.shape[0] != N_JOINTS:
+        return False
+    if p_flange_W.shape[0] != 3 or qd_cmd.shape[0] != N_JOINTS:
+        return False
+    for i in range(6):
+        m = lim[SAFETY_WRENCH + i]
+        if not -m <= wrench_S[i] <= m:
+            return False
+    for i in range(N_JOINTS):
+        m = lim[SAFETY_JOINTS + i]
+        if not -m <= q[i] <= m:
+            return False
+    for i in range(3):
+        if not lim[SAFETY_WS_MIN + i] <= p_flange_W[i] <= lim[SAFETY_WS_MAX + i]:
+            return False
+    if not tip_speed_m_s <= lim[SAFETY_TIP_SPEED]:
+        return False
+    for i in range(N_JOINTS):
+        m = lim[SAFETY_QD + i]
+        if not -m <= qd_cmd[i] <= m:
+            return False
+    return True
+
+
 _loaded = False
 
 
@@ -664,4 +713,7 @@ def load() -> None:
     params = np.zeros(IK_SIZE)
     params[IK_VEC * N_JOINTS + 6] = 1e-3  # dt
     track_ik(q, front, virt, params, np.zeros(TRACK_SIZE))
+    lim = np.zeros(SAFETY_SIZE)
+    for p_F in (np.zeros(3), front[FRONT_F:FRONT_S].reshape(3, 4)[:, 3]):  # both layouts
+        limits_hold(raw, q, p_F, 0.0, q, lim)
     _loaded = True

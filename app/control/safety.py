@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from app.control import kernels
 from app.errors import SafetyError
 from app.types.telemetry import Event
 
@@ -97,6 +98,15 @@ class SafetyLimits:
             workspace_max_W=(hi[0], hi[1], hi[2]),
         )
 
+    def kernel_params(self) -> np.ndarray:
+        """(SAFETY_SIZE,) the array checks' limits in
+        :func:`app.control.kernels.limits_hold`'s layout."""
+        qd = [m * (1.0 + QD_TOLERANCE) for m in self.qd_limits_rad_s]
+        return np.array(
+            [*self.wrench_limit_S, *self.joint_stop_rad, *self.workspace_min_W,
+             *self.workspace_max_W, self.max_tip_speed_m_s, *qd]
+        )  # fmt: skip
+
 
 class SafetyInputs(NamedTuple):
     """What one control cycle hands to :meth:`SafetySupervisor.check` (immutable)."""
@@ -145,8 +155,13 @@ def _shape(reason: str) -> str:
 class SafetySupervisor:
     """The safety state machine plus the per-cycle limit checks."""
 
-    def __init__(self, limits: SafetyLimits) -> None:
+    def __init__(self, limits: SafetyLimits, compiled: bool = False) -> None:
+        """compiled: the per-cycle array checks by :func:`app.control.kernels.limits_hold`
+        (the reference's messages are built only when one fails)."""
         self.limits = limits
+        self._kernel_limits = limits.kernel_params() if compiled else None
+        if compiled:
+            kernels.load()
         self._state = SafetyState.IDLE
         self._reason = ""
         self._acknowledged = False
@@ -276,7 +291,7 @@ class SafetySupervisor:
 
         Returns True when the command may be sent (state RUNNING and no violation).
         """
-        reason = violation(self.limits, inputs)
+        reason = violation(self.limits, inputs, self._kernel_limits)
         self._violation = reason
         if reason is not None:
             self.fault(t_s, reason)
@@ -287,7 +302,7 @@ class SafetySupervisor:
         """The command if RUNNING and finite, else zeros(7). Never returns NaN."""
         if self._state is not SafetyState.RUNNING:
             return _ZERO7.copy()
-        if not all(math.isfinite(x) for x in qd_cmd_rad_s.tolist()):
+        if not all(map(math.isfinite, qd_cmd_rad_s.tolist())):
             return _ZERO7.copy()
         return qd_cmd_rad_s
 
@@ -295,8 +310,18 @@ class SafetySupervisor:
 # ---------------------------------------------------------------------- the checks
 
 
-def violation(lim: SafetyLimits, x: SafetyInputs) -> str | None:
-    """The first violated limit as an operator message, or None when all limits hold."""
+def violation(
+    lim: SafetyLimits, x: SafetyInputs, kernel_limits: np.ndarray | None = None
+) -> str | None:
+    """The first violated limit as an operator message, or None when all limits hold.
+
+    kernel_limits: ``lim.kernel_params()``: the array checks compiled first; when they
+    all hold only the scalar ones can fail (the same message as without)."""
+    if kernel_limits is not None and kernels.limits_hold(
+        x.wrench_S, x.q_arm_rad, x.p_flange_W, x.tip_speed_cmd_m_s, x.qd_cmd_rad_s,
+        kernel_limits,
+    ):  # fmt: skip
+        return _check_sensor(lim, x) or _check_acked(x)
     return (
         _check_sensor(lim, x)
         or _check_wrench(lim, x.wrench_S.tolist())
@@ -384,6 +409,10 @@ def _check_command(lim: SafetyLimits, x: SafetyInputs) -> str | None:
                 f"joint {i + 1} velocity command {v:.2f} rad/s beyond "
                 f"±{lim.qd_limits_rad_s[i]:g} rad/s"
             )
+    return _check_acked(x)
+
+
+def _check_acked(x: SafetyInputs) -> str | None:
     if not x.command_acked:
         return "the arm did not acknowledge the last command"
     return None

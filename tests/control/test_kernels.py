@@ -9,11 +9,13 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from app import config
+from app.control import kernels
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.compiled_cycle import CompiledStages
 from app.control.emulation import EmulationController
 from app.control.ik import IKResult
 from app.control.joint_estimator import JointAccelerationSmoother
+from app.control.safety import QD_TOLERANCE, SafetyInputs, SafetyLimits, violation
 from app.control.virtual_body import VirtualStep
 from app.control.wrench import PayloadModel, contact_wrench_B_W
 from app.maths.rotations import quat_normalize
@@ -277,3 +279,71 @@ def test_smoother_update_matches_reference(seed, half_width, size, repeat_every,
         a, b = ref.update(q, t), fast.update(q, t)
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
         np.testing.assert_array_equal(fast._state, ref._state)
+
+
+def _near(draw, limit, bad):
+    """A value about a symmetric limit: inside or at it; bad: beyond it or NaN."""
+    sign = draw(st.sampled_from([-1.0, 1.0]))
+    if bad:
+        return draw(st.sampled_from([math.nan, sign * limit * 1.0001, sign * limit * 3.0]))
+    return sign * limit * draw(st.sampled_from([0.0, 0.5, 0.999, 1.0]))
+
+
+@st.composite
+def safety_inputs(draw):
+    """SafetyInputs at the astro_landing limits: every value inside or at its limit but
+    for at most one (beyond it, NaN, or an array of the wrong length), the scalar checks
+    (age, losses, status, acknowledgement) passing or failing."""
+    lim = SafetyLimits.from_config(CFG)
+    bad = draw(st.sampled_from([None, "wrench", "q", "p", "tip", "qd", "length"]))
+    where = draw(st.integers(0, 6))
+
+    def values(name, limits):
+        return [_near(draw, m, bad == name and i == min(where, len(limits) - 1))
+                for i, m in enumerate(limits)]  # fmt: skip
+
+    wrench = values("wrench", lim.wrench_limit_S)
+    q = values("q", lim.joint_stop_rad)
+    qd = values("qd", [m * (1.0 + QD_TOLERANCE) for m in lim.qd_limits_rad_s])
+    lo, hi = lim.workspace_min_W, lim.workspace_max_W
+    p = [draw(st.sampled_from([lo[i], hi[i], 0.5 * (lo[i] + hi[i])])) for i in range(3)]
+    if bad == "p":
+        p[where % 3] = draw(st.sampled_from([lo[where % 3] - 0.01, hi[where % 3] + 0.01, math.nan]))
+    if bad == "length":
+        q = q[:6]
+    scalar_fails = draw(st.integers(0, 3)) == 0
+    return lim, SafetyInputs(
+        wrench_S=np.array(wrench),
+        sample_age_cycles=lim.stale_cycles if scalar_fails else draw(st.sampled_from([0, 1])),
+        lost_fraction=draw(st.sampled_from([0.0, lim.max_lost_fraction])),
+        sensor_status=draw(st.sampled_from([0, 0, 4])),
+        arm_status=draw(st.sampled_from([0, 0, 2])),
+        q_arm_rad=np.array(q),
+        p_flange_W=np.array(p),
+        tip_speed_cmd_m_s=abs(_near(draw, lim.max_tip_speed_m_s, bad == "tip")),
+        qd_cmd_rad_s=np.array(qd),
+        command_acked=draw(st.booleans()),
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(case=safety_inputs())
+def test_safety_checks_compiled_give_the_reference_verdict(case):
+    """The safety checks with the compiled array checks give the reference's verdict and
+    message on inputs inside, at and beyond every limit, NaN and of the wrong length."""
+    lim, x = case
+    assert violation(lim, x, lim.kernel_params()) == violation(lim, x)
+
+
+def test_safety_checks_compiled_pass_and_fail_where_the_reference_does():
+    """The compiled array checks are exercised both ways: at the limits they hold (the
+    scalar checks decide), one step beyond any of them they fail."""
+    lim = SafetyLimits.from_config(CFG)
+    at = SafetyInputs(np.array(lim.wrench_limit_S), 0, 0.0, 0, 0, -np.array(lim.joint_stop_rad),
+                      np.array(lim.workspace_max_W), lim.max_tip_speed_m_s,
+                      np.array(lim.qd_limits_rad_s), True)  # fmt: skip
+    assert kernels.limits_hold(*at[:1], at.q_arm_rad, at.p_flange_W, at.tip_speed_cmd_m_s,
+                               at.qd_cmd_rad_s, lim.kernel_params())  # fmt: skip
+    assert violation(lim, at, lim.kernel_params()) is None
+    beyond = at._replace(p_flange_W=np.array(lim.workspace_max_W) + [0, 0, 1e-9])
+    assert "workspace" in violation(lim, beyond, lim.kernel_params())
