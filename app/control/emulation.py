@@ -18,7 +18,7 @@ link faults) zeroes the command when anything is wrong.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,8 +50,7 @@ _NO_WRENCH = np.full(6, np.nan)
 _NO_WRENCH.setflags(write=False)
 
 
-@dataclass(frozen=True, eq=False)
-class ControllerOutput:
+class ControllerOutput(NamedTuple):
     """What one cycle decided, with everything the telemetry record needs."""
 
     qd_cmd_rad_s: np.ndarray

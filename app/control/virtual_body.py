@@ -50,7 +50,6 @@ that sag by default (:mod:`app.sim.limb_gravity`, ``robot.limbs.gravity_compensa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -103,8 +102,7 @@ class ArmMeasurement(NamedTuple):
         return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.T_W_B.p)
 
 
-@dataclass(frozen=True)
-class PassivityReading:
+class PassivityReading(NamedTuple):
     """The passivity observer after a step of emulation."""
 
     net_J: float
@@ -123,8 +121,7 @@ class PassivityReading:
         }
 
 
-@dataclass(frozen=True, eq=False)
-class VirtualStep:
+class VirtualStep(NamedTuple):
     """The virtual body after one cycle (the arrays are fresh: safe to keep)."""
 
     p_W: np.ndarray
@@ -214,7 +211,6 @@ class AdmittanceInput:
         reading = PassivityReading(
             self.pc.observer.net(model_energy_J), model_energy_J, self.pc.beta_1_s
         )
-        q_in = (w_pc if self.compensate_delay else wrench_B_W) + self.external_W
         p_W_B = arm.poses.T_W_B.p
         # One Jacobian of B serves the predictor and the inertial term (v = J qd, a = J qdd).
         J = arm.jacobian_B() if self.predictor is not None or self.inertial is not None else None
@@ -224,9 +220,10 @@ class AdmittanceInput:
             a_tip = None
             if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
                 a_tip = J[:3] @ arm.qdd_rad_s2
-            q_in = (
-                self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip) + self.external_W
-            )
+            w_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip)
+        else:
+            w_in = w_pc if self.compensate_delay else wrench_B_W
+        q_in = w_in + self.external_W
         if self.inertial is not None:
             assert J is not None
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
