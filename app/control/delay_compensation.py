@@ -70,6 +70,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from app.control import kernels
 from app.control.passivity import PassivityObserver, TwistDelayLine
 from app.model.pa10 import ArmFrames, PA10Kinematics
 
@@ -84,31 +85,55 @@ class PassivityController:
         delay_steps: int = 0,
         threshold_J: float = 0.0,
         max_beta_dt: float = 0.5,
+        compiled: bool = False,
     ) -> None:
         """dt: control period [s]. m: (6,) virtual mass/inertia of eq. (1).
         delay_steps: sensor delay in cycles; the wrench is paired with the twist that old.
         threshold_J: energy surplus tolerated before damping (noise deadband) [J].
-        max_beta_dt: cap of beta * dt per cycle (0 < cap <= 1) [-]."""
+        max_beta_dt: cap of beta * dt per cycle (0 < cap <= 1) [-]. compiled: step with
+        :func:`app.control.kernels.passivity_step` (the same maths, compiled; the
+        observer's figures are copied back every step) instead of the reference below."""
         if not 0.0 < max_beta_dt <= 1.0:
             raise ValueError(f"max_beta_dt must be in (0, 1], got {max_beta_dt}")
         self.dt = float(dt)
-        self.m = [float(x) for x in m]
+        self.m = m
         self.threshold_J = float(threshold_J)
         self.max_beta_dt = float(max_beta_dt)
         self.observer = PassivityObserver(dt)
-        self._delay = TwistDelayLine(delay_steps)
-        self.dissipated_J = 0.0
+        self._compiled = bool(compiled)
+        if self._compiled:
+            kernels.load()
+        self._state = np.zeros(kernels.PC_STATE)
+        self.reset(0.0, delay_steps)
+
+    @property
+    def m(self) -> list[float]:
+        """(6,) virtual mass/inertia of the damper's energy [kg, kg m^2] (live-settable)."""
+        return self._m
+
+    @m.setter
+    def m(self, m: np.ndarray | list[float]) -> None:
+        self._m = [float(x) for x in m]
+        self._m_array = np.array(self._m)
+
+    @property
+    def dissipated_J(self) -> float:
         """Energy the damper has removed so far (estimate: beta sum m v^2 dt) [J]."""
-        self.beta_1_s = 0.0
+        return float(self._state[kernels.PC_DISSIPATED])
+
+    @property
+    def beta_1_s(self) -> float:
         """Damper rate of the last step [1/s]."""
+        return float(self._state[kernels.PC_BETA])
 
     def reset(self, model_energy_J: float, delay_steps: int | None = None) -> None:
         """Start afresh (e.g. when emulation starts) from the model's stored energy [J]."""
         self.observer.reset(model_energy_J)
         if delay_steps is not None:
             self._delay = TwistDelayLine(delay_steps)
-        self.dissipated_J = 0.0
-        self.beta_1_s = 0.0
+            self._ring = np.zeros((delay_steps + 1, 6))
+        self._state[:] = 0.0
+        self._state[kernels.PC_E_MODEL0] = self.observer.e_model0_J
 
     def step(self, wrench_W: np.ndarray, twist_W: np.ndarray, model_energy_J: float) -> np.ndarray:
         """The wrench to feed eq. (1) this cycle [N, N m].
@@ -117,9 +142,18 @@ class PassivityController:
         virtual twist, or better the arm's measured tip twist). model_energy_J: energy
         stored in the virtual model now, before this cycle's update [J].
         """
+        st = self._state
+        if self._compiled:
+            out = np.empty(6)
+            damped = kernels.passivity_step(
+                wrench_W, twist_W, self._ring, st, self._m_array, self.dt, self.threshold_J,
+                self.max_beta_dt, model_energy_J, out,
+            )  # fmt: skip
+            self.observer.restore(float(st[kernels.PC_E_PORT]), float(st[kernels.PC_POWER]))
+            return out if damped else wrench_W
         self.observer.update(wrench_W, self._delay.push(twist_W))
         surplus = self.observer.net(model_energy_J) - self.threshold_J
-        self.beta_1_s = 0.0
+        st[kernels.PC_BETA] = 0.0
         if surplus <= 0.0:
             return wrench_W
         v = twist_W.tolist() if isinstance(twist_W, np.ndarray) else list(twist_W)
@@ -127,8 +161,8 @@ class PassivityController:
         if two_ke <= 0.0 or not math.isfinite(two_ke):
             return wrench_W
         beta = min(surplus / (two_ke * self.dt), self.max_beta_dt / self.dt)
-        self.beta_1_s = beta
-        self.dissipated_J += beta * two_ke * self.dt
+        st[kernels.PC_BETA] = beta
+        st[kernels.PC_DISSIPATED] += beta * two_ke * self.dt
         return np.asarray(wrench_W, dtype=float) - beta * np.asarray(self.m) * np.asarray(v)
 
 

@@ -123,7 +123,7 @@ class EmulationController:
             rotation=cfg.controller.rotation,
             compiled=compiled,
         )
-        inputs = AdmittanceInput(cfg, self.payload, params.m)
+        inputs = AdmittanceInput(cfg, self.payload, params.m, compiled)
         bound = checked_mass_bound(cfg, self.payload.mass_kg)
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)

@@ -641,6 +641,69 @@ def track_ik(
     info[5] = removed
 
 
+# ---------------------------------------------------------------------- passivity
+
+PC_E_PORT = 0
+"""passivity_step state (PC_STATE,): the port energy [J], ..."""
+PC_POWER = 1
+"""... the port power of the last update [W], ..."""
+PC_E_MODEL0 = 2
+"""... the model's energy when observing started [J], ..."""
+PC_HEAD = 3
+PC_COUNT = 4
+"""... the twist ring's next slot and its count, ..."""
+PC_BETA = 5
+PC_DISSIPATED = 6
+"""... and the damper's rate [1/s] and the energy it removed [J]."""
+PC_STATE = 7
+
+
+@njit(cache=True, error_model="numpy")
+def passivity_step(
+    wrench_W: np.ndarray,
+    twist_W: np.ndarray,
+    ring: np.ndarray,
+    state: np.ndarray,
+    m: np.ndarray,
+    dt: float,
+    threshold_J: float,
+    max_beta_dt: float,
+    model_energy_J: float,
+    out: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """PassivityController.step: the observer's update with the twist of ring.shape[0] - 1
+    cycles ago (ring (d + 1, 6), state (PC_STATE,)), then the damper; True when it acts
+    (out (6,) is then the damped wrench), False when the wrench passes unchanged."""
+    n = ring.shape[0]
+    head, count = int(state[PC_HEAD]), int(state[PC_COUNT])
+    for i in range(6):
+        ring[head, i] = twist_W[i]
+    head = (head + 1) % n
+    count = min(count + 1, n)
+    state[PC_HEAD], state[PC_COUNT] = head, count
+    old = (head - count) % n  # the oldest twist kept
+    p = wrench_W[0] * ring[old, 0]
+    for i in range(1, 6):
+        p += wrench_W[i] * ring[old, i]
+    state[PC_E_PORT] += 0.5 * (p + state[PC_POWER]) * dt
+    state[PC_POWER] = p
+    state[PC_BETA] = 0.0
+    surplus = ((model_energy_J - state[PC_E_MODEL0]) - state[PC_E_PORT]) - threshold_J
+    if surplus <= 0.0:
+        return False
+    two_ke = 0.0
+    for i in range(6):
+        two_ke += m[i] * twist_W[i] * twist_W[i]
+    if two_ke <= 0.0 or not math.isfinite(two_ke):
+        return False
+    beta = min(surplus / (two_ke * dt), max_beta_dt / dt)
+    state[PC_BETA] = beta
+    state[PC_DISSIPATED] += beta * two_ke * dt
+    for i in range(6):
+        out[i] = wrench_W[i] - beta * m[i] * twist_W[i]
+    return True
+
+
 # ---------------------------------------------------------------------- safety
 
 SAFETY_WRENCH = 0
@@ -713,6 +776,8 @@ def load() -> None:
     params = np.zeros(IK_SIZE)
     params[IK_VEC * N_JOINTS + 6] = 1e-3  # dt
     track_ik(q, front, virt, params, np.zeros(TRACK_SIZE))
+    passivity_step(raw, raw, np.zeros((2, 6)), np.zeros(PC_STATE), raw, 1e-3, 0.0, 0.5, 0.0,
+                   np.zeros(6))  # fmt: skip
     lim = np.zeros(SAFETY_SIZE)
     for p_F in (np.zeros(3), front[FRONT_F:FRONT_S].reshape(3, 4)[:, 3]):  # both layouts
         limits_hold(raw, q, p_F, 0.0, q, lim)

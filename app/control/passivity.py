@@ -80,6 +80,12 @@ class PassivityObserver:
         self._last_power_W = p
         return self.e_port_J
 
+    def restore(self, e_port_J: float, power_W: float) -> None:
+        """Take over the port energy [J] and the last power [W] of an update made
+        elsewhere (the compiled passivity controller's, the same sums)."""
+        self.e_port_J = e_port_J
+        self._last_power_W = power_W
+
     @property
     def power_W(self) -> float:
         """Port power of the last update [W]."""

@@ -141,9 +141,12 @@ class VirtualStep(NamedTuple):
 class AdmittanceInput:
     """The total input wrench q of eq. (1) from the compensated contact wrench at B."""
 
-    def __init__(self, cfg: Config, payload: PayloadModel, m: np.ndarray) -> None:
+    def __init__(
+        self, cfg: Config, payload: PayloadModel, m: np.ndarray, compiled: bool = False
+    ) -> None:
         """payload: mass and CoM below the sensor (inertial term, predictor).
-        m: (6,) virtual mass/inertia of eq. (1) (the passivity controller's damper)."""
+        m: (6,) virtual mass/inertia of eq. (1) (the passivity controller's damper).
+        compiled: the passivity controller's compiled step."""
         self.dt = cfg.loop.dt
         dc = cfg.controller.delay_compensation
         delay_s = (
@@ -153,7 +156,9 @@ class AdmittanceInput:
         )
         self.delay_steps = int(round(delay_s / self.dt))
         self.compensate_delay = dc.mode == "passivity"
-        self.pc = PassivityController(self.dt, m, self.delay_steps, dc.threshold_J)
+        self.pc = PassivityController(
+            self.dt, m, self.delay_steps, dc.threshold_J, compiled=compiled
+        )
         """Passivity observer (always) and controller (when compensate_delay)."""
         self.predictor = (
             ForcePredictor(

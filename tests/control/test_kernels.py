@@ -12,6 +12,7 @@ from app import config
 from app.control import kernels
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.compiled_cycle import CompiledStages
+from app.control.delay_compensation import PassivityController
 from app.control.emulation import EmulationController
 from app.control.ik import IKResult
 from app.control.joint_estimator import JointAccelerationSmoother
@@ -347,3 +348,42 @@ def test_safety_checks_compiled_pass_and_fail_where_the_reference_does():
     assert violation(lim, at, lim.kernel_params()) is None
     beyond = at._replace(p_flange_W=np.array(lim.workspace_max_W) + [0, 0, 1e-9])
     assert "workspace" in violation(lim, beyond, lim.kernel_params())
+
+
+@SETTINGS
+@given(
+    seed=seeds,
+    delay=st.integers(0, 6),
+    threshold=st.sampled_from([0.0, 1e-3]),
+    cap=st.sampled_from([0.2, 0.5, 1.0]),
+)
+def test_passivity_step_matches_reference(seed, delay, threshold, cap):
+    """The passivity controller compiled follows the reference step for step: the wrench
+    (passed through as the same object when no surplus, damped otherwise), the damper's
+    rate and dissipated energy, the observer's port energy, power and net energy, to
+    1e-12, over random wrenches, twists and model energies, with a reset and a live m."""
+    rng = np.random.default_rng(seed)
+    m = rng.uniform(0.5, 20.0, 6)
+    ref, fast = (PassivityController(1e-3, m, delay, threshold, cap, compiled=c)
+                 for c in (False, True))  # fmt: skip
+    damped = 0
+    for k in range(60):
+        if k == 30:
+            for pc in (ref, fast):
+                pc.reset(0.1, delay)
+                pc.m = m * 1.5
+        w, v = rng.normal(0, 10.0, 6), rng.normal(0, 0.2, 6)
+        if k % 7 == 3:
+            v[:] = 0.0  # no kinetic energy to damp
+        e = rng.uniform(0.0, 0.5)  # the model holds energy it may not have been given
+        a, b = ref.step(w, v, e), fast.step(w, v, e)
+        assert (a is w) == (b is w)
+        damped += a is not w
+        _close(b, a)
+        for name in ("beta_1_s", "dissipated_J"):
+            assert getattr(fast, name) == pytest.approx(getattr(ref, name), rel=1e-12, abs=1e-12)
+        x, y = fast.observer, ref.observer
+        assert x.e_port_J == pytest.approx(y.e_port_J, rel=1e-12, abs=1e-12)
+        assert x.power_W == pytest.approx(y.power_W, rel=1e-12, abs=1e-12)
+        assert x.net(e) == pytest.approx(y.net(e), rel=1e-12, abs=1e-12)
+    assert damped > 0
