@@ -25,7 +25,7 @@ from app.model.pa10 import ArmFrames, PA10Kinematics
 class FrontEnd:
     """Stage 1's results for one cycle (views into the kernel's fresh output block)."""
 
-    __slots__ = ("block", "poses", "wrench_B_W", "J_B_W")
+    __slots__ = ("block", "poses", "wrench_B_W", "J_B_W", "quat_W_B")
 
     def __init__(self, block: np.ndarray) -> None:
         """block: a :func:`~app.control.kernels.front_end` output (FRONT_SIZE,)."""
@@ -40,8 +40,10 @@ class FrontEnd:
         """Flange, sensor and base poses in W."""
         self.wrench_B_W = block[k.FRONT_WRENCH : k.FRONT_J]
         """(6,) compensated contact wrench at B in W [N, N m]."""
-        self.J_B_W = block[k.FRONT_J : k.FRONT_SIZE].reshape(6, k.N_JOINTS)
+        self.J_B_W = block[k.FRONT_J : k.FRONT_QUAT_B].reshape(6, k.N_JOINTS)
         """(6, 7) geometric Jacobian of B in W (stages 2 and 3)."""
+        self.quat_W_B = block[k.FRONT_QUAT_B : k.FRONT_SIZE]
+        """(4,) orientation of B in W (w, x, y, z), w >= 0: ``poses.T_W_B.quat()``."""
 
     @property
     def frames(self) -> ArmFrames:

@@ -61,6 +61,8 @@ class ControllerOutput(NamedTuple):
     """Measured pose of B (the tracked tip) from forward kinematics."""
     T_W_F: SE3
     """Measured flange pose from forward kinematics."""
+    quat_W_B: np.ndarray
+    """(4,) orientation of B in W (w, x, y, z), w >= 0: ``T_W_B.quat()``, ready."""
     dx: np.ndarray
     """(6,) virtual displacement of eq. (1) [m, rad]."""
     v_W: np.ndarray
@@ -298,18 +300,21 @@ class EmulationController:
             measured = ArmMeasurement(None, poses, arm.qd_rad_s, qdd, front.J_B_W)
             virtual = self.virtual.step(w_B, measured)
             tracking = stages.track(arm.q_rad, front, virtual)
+            quat_W_B = front.quat_W_B
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
             virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
+            quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
             wrench_comp_B_W=w_B,
             T_W_B=poses.T_W_B,
             T_W_F=poses.T_W_F,
+            quat_W_B=quat_W_B,
             dx=virtual.dx,
             v_W=virtual.twist_W,
             twist_cmd_W=tracking.twist_cmd_W,

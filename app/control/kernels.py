@@ -47,8 +47,10 @@ FRONT_B = 108
 FRONT_WRENCH = 120
 """... the compensated contact wrench at B in W (6) ..."""
 FRONT_J = 126
-"""... and the Jacobian of B (6, 7)."""
-FRONT_SIZE = 168
+"""... the Jacobian of B (6, 7) ..."""
+FRONT_QUAT_B = 168
+"""... and the orientation of B as a unit quaternion (w, x, y, z), w >= 0 (4)."""
+FRONT_SIZE = 172
 
 GEOM_SIZE = 4 * N_JOINTS + 1 + 12 + 12
 """Geometry parameters: (cos alpha, sin alpha, a, d) per joint, base height, T_F_S, T_F_B."""
@@ -104,7 +106,7 @@ class FrontLayout(NamedTuple):
             block[FRONT_S:FRONT_B].reshape(3, 4),
             block[FRONT_B:FRONT_WRENCH].reshape(3, 4),
             block[FRONT_WRENCH:FRONT_J],
-            block[FRONT_J:FRONT_SIZE].reshape(6, N_JOINTS),
+            block[FRONT_J:FRONT_QUAT_B].reshape(6, N_JOINTS),
         )
 
 
@@ -277,12 +279,13 @@ def _compose(A: np.ndarray, Bm: np.ndarray, out: np.ndarray) -> None:  # pragma:
 def front_end(
     q: np.ndarray, raw_S: np.ndarray, geom: np.ndarray, payload: np.ndarray, out: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    r"""Stage 1 into ``out`` (FRONT_SIZE,): FK chain, mount poses, wrench at B, J of B.
+    r"""Stage 1 into ``out`` (FRONT_SIZE,): FK chain, mount poses, wrench at B, J of B,
+    B's quaternion.
 
     q: (7,) joint angles [rad]. raw_S: (6,) raw sensor wrench [N, N m] (NaN stays NaN).
     geom: (GEOM_SIZE,) DH constants, base height, T_F_S, T_F_B. payload: (PAYLOAD_SIZE,).
     Same operations in the same order as PA10Kinematics.chain, Mount.poses,
-    contact_wrench_B_W and PA10Kinematics.jacobian_from_chain.
+    contact_wrench_B_W, PA10Kinematics.jacobian_from_chain and SE3.quat.
     """
     rows = out[FRONT_ROWS:FRONT_S].reshape(8, 3, 4)
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
@@ -329,7 +332,7 @@ def front_end(
     wr[4] += cy
     wr[5] += cz
     # Jacobian of B: J_i = [z_{i-1} x (p_B - o_{i-1}); z_{i-1}].
-    J = out[FRONT_J:FRONT_SIZE].reshape(6, N_JOINTS)
+    J = out[FRONT_J:FRONT_QUAT_B].reshape(6, N_JOINTS)
     tx, ty, tz = B[0, 3], B[1, 3], B[2, 3]
     for i in range(N_JOINTS):
         f = rows[i]
@@ -339,6 +342,7 @@ def front_end(
         J[1, i] = zz * rx - zx * rz
         J[2, i] = zx * ry - zy * rx
         J[3, i], J[4, i], J[5, i] = zx, zy, zz
+    _matrix_to_quat(B[:, :3], out[FRONT_QUAT_B:FRONT_SIZE])
 
 
 # ---------------------------------------------------------------------- stage 2
@@ -525,7 +529,7 @@ def track_ik(
     margin, qd_peak, dt = p[s0 + 4], p[s0 + 5], p[s0 + 6]
     k_track, lead, ns_gain = p[s0 + 7], p[s0 + 8], p[s0 + 9]
     B = front[FRONT_B:FRONT_WRENCH].reshape(3, 4)
-    J = front[FRONT_J:FRONT_SIZE].reshape(6, n)
+    J = front[FRONT_J:FRONT_QUAT_B].reshape(6, n)
     F = front[FRONT_ROWS:FRONT_S].reshape(8, 3, 4)[7]
     twist = out[TRACK_TWIST:TRACK_QD]
     qd = out[TRACK_QD:TRACK_INFO]

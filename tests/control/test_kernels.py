@@ -67,7 +67,8 @@ def test_front_end_matches_fk_mount_wrench_and_jacobian(ctl, seed):
         _close(getattr(got.poses, name).p, getattr(poses, name).p)
     _close(got.wrench_B_W, contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, payload))
     J = ctl.kin.jacobian_from_chain(frames, poses.T_W_B.p)
-    _close(got.block[-42:].reshape(6, 7), J)
+    _close(got.J_B_W, J)
+    _close(got.quat_W_B, poses.T_W_B.quat())
 
 
 def test_front_end_keeps_nan():
@@ -241,7 +242,7 @@ def test_whole_controller_matches_reference(seed, mode, feedforward, inertial):
             c.update(arm, WrenchSample(i * 1e-3, raw, i), DriverHealth(), i * 1e-3) for c in pair
         ]
         a, b = outs
-        for name in ("qd_cmd_rad_s", "wrench_comp_B_W", "dx", "v_W", "twist_cmd_W"):
+        for name in ("qd_cmd_rad_s", "wrench_comp_B_W", "dx", "v_W", "twist_cmd_W", "quat_W_B"):
             _close(getattr(a, name), getattr(b, name))
         _close(a.T_W_B.R, b.T_W_B.R)
         _close(a.T_W_B.p, b.T_W_B.p)
