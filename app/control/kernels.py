@@ -2,15 +2,19 @@ r"""The control cycle's compiled stages (numba): the same maths as the reference
 
 Every stage of one cycle that the reference Python code (:mod:`app.model.pa10`,
 :mod:`app.control.wrench`, :mod:`app.control.admittance`, :mod:`app.control.tracking`,
-:mod:`app.control.ik`) does with small numpy temporaries and Python floats runs here as
-one compiled function on fixed-size float64 arrays, writing into arrays the caller owns:
+:mod:`app.control.ik`, :mod:`app.control.joint_estimator`,
+:mod:`app.control.delay_compensation`, :mod:`app.control.safety`) does with small numpy
+temporaries and Python floats runs here as one compiled function on fixed-size float64
+arrays, writing into arrays the caller owns:
 
-0. :func:`smoother_update`: the joint accelerations at the F/T sample's age
-   (:mod:`app.control.joint_estimator`);
+0. :func:`smoother_update`: the joint accelerations at the F/T sample's age;
 1. :func:`front_end`: forward kinematics (the DH chain), the mount's sensor and base
-   poses, the compensated contact wrench at B and the Jacobian of B;
-2. :func:`admittance_step`: eq. (1)'s linear step and the orientation update;
-3. :func:`track_ik`: the tracking twist and the differential IK with its limits.
+   poses, the compensated contact wrench at B, the Jacobian of B and B's quaternion;
+2. :func:`passivity_step`: the passivity observer and controller (the force predictor
+   stays Python); :func:`admittance_step`: eq. (1)'s linear step and the orientation
+   update;
+3. :func:`track_ik`: the tracking twist and the differential IK with its limits;
+4. :func:`limits_hold`: the safety supervisor's array checks (its messages stay Python).
 
 The stages are pure functions of their arguments (no globals, no I/O), compiled once and
 cached on disk (``cache=True``: the first start of a new version compiles, later ones
