@@ -18,7 +18,7 @@ link faults) zeroes the command when anything is wrong.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,8 +50,7 @@ _NO_WRENCH = np.full(6, np.nan)
 _NO_WRENCH.setflags(write=False)
 
 
-@dataclass(frozen=True, eq=False)
-class ControllerOutput:
+class ControllerOutput(NamedTuple):
     """What one cycle decided, with everything the telemetry record needs."""
 
     qd_cmd_rad_s: np.ndarray
@@ -62,6 +61,8 @@ class ControllerOutput:
     """Measured pose of B (the tracked tip) from forward kinematics."""
     T_W_F: SE3
     """Measured flange pose from forward kinematics."""
+    quat_W_B: np.ndarray
+    """(4,) orientation of B in W (w, x, y, z), w >= 0: ``T_W_B.quat()``, ready."""
     dx: np.ndarray
     """(6,) virtual displacement of eq. (1) [m, rad]."""
     v_W: np.ndarray
@@ -79,14 +80,19 @@ class ControllerOutput:
         return self.passivity.as_extra() if self.passivity is not None else {}
 
 
-def joint_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
+def joint_estimator_from_config(
+    cfg: Config, compiled: bool = False
+) -> JointAccelerationSmoother | None:
     """The arm's joint accelerations at the F/T sample's age, for the force predictor
     (None in other modes): a window of half-width
-    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay."""
+    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay.
+    compiled: the smoother's compiled update."""
     if cfg.controller.delay_compensation.mode != "predictor":
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
-    return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps))
+    return JointAccelerationSmoother(
+        cfg.loop.dt, smoother_half_width(delay_steps), compiled=compiled
+    )
 
 
 class EmulationController:
@@ -102,7 +108,7 @@ class EmulationController:
         self.dt = cfg.loop.dt
         self.kin = PA10Kinematics.from_config(cfg.arm)
         self.mount = mount_from_config(cfg)
-        self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg))
+        self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg), compiled)
         self.payload = self.payload_model(cfg)
         self._com_rest_S = self.payload.com_S.copy()
         self._posture: np.ndarray | None = None
@@ -119,11 +125,11 @@ class EmulationController:
             rotation=cfg.controller.rotation,
             compiled=compiled,
         )
-        inputs = AdmittanceInput(cfg, self.payload, params.m)
+        inputs = AdmittanceInput(cfg, self.payload, params.m, compiled)
         bound = checked_mass_bound(cfg, self.payload.mass_kg)
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
-        self.estimator = joint_estimator_from_config(cfg)
+        self.estimator = joint_estimator_from_config(cfg, compiled)
         """Joint accelerations at the F/T sample's age for the force predictor (None in
         other modes)."""
         self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None
@@ -290,22 +296,25 @@ class EmulationController:
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
-            frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
-            measured = ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, front.J_B_W)
+            poses, w_B = front.poses, front.wrench_B_W
+            measured = ArmMeasurement(None, poses, arm.qd_rad_s, qdd, front.J_B_W)
             virtual = self.virtual.step(w_B, measured)
             tracking = stages.track(arm.q_rad, front, virtual)
+            quat_W_B = front.quat_W_B
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
             virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
+            quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
             wrench_comp_B_W=w_B,
             T_W_B=poses.T_W_B,
             T_W_F=poses.T_W_F,
+            quat_W_B=quat_W_B,
             dx=virtual.dx,
             v_W=virtual.twist_W,
             twist_cmd_W=tracking.twist_cmd_W,
