@@ -12,6 +12,12 @@ along F's z with F's orientation; B is ``robot.mount_length_m`` further, turned 
 R_F_B = Rx(pi) (the same chain as app/model/mount.py). So
 
     T_W_F = T_W_B T_B_F,  p_B_F = (0, 0, h_S + l_mount),  q_B_F = Rx(pi) = (0, 1, 0, 0).
+
+Precision (the log's, see app.recording.proto): times are exact (``t_s`` float64, log
+time int64 ns); every measured or simulated quantity is stored at float32 precision
+(relative error <= 2**-24 = 6e-8): in mgemu's own messages as ``float`` fields, in
+Foxglove's double fields (joint states, transforms) as doubles rounded to float32, whose
+zero low mantissa bits zstd compresses. Controller ``extra`` values stay float64.
 """
 
 from __future__ import annotations
@@ -134,7 +140,9 @@ _K_QX, _K_QY, _K_QZ, _K_QW = (_Q[a] << 3 | wire.I64 for a in "xyzw")
 
 
 def _pose(p: Any, q_wxyz: Any) -> bytes:
-    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform."""
+    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform, the
+    values rounded to float32 (see the module docstring)."""
+    p, q_wxyz = wire.as_float32(p).tolist(), wire.as_float32(q_wxyz).tolist()
     return _POSE.pack(
         _K_T, 27, _K_X, p[0], _K_Y, p[1], _K_Z, p[2],
         _K_R, 36, _K_QX, q_wxyz[1], _K_QY, q_wxyz[2], _K_QZ, q_wxyz[3], _K_QW, q_wxyz[0],
@@ -210,7 +218,7 @@ class _JointsTemplate:
 
     def fill(self, values: list[Any]) -> bytes:
         v = values[0] if self.n_fields == 1 else np.concatenate(values)
-        self.buf[self.idx] = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).ravel()
+        self.buf[self.idx] = wire.as_float32(v).view(np.uint8).ravel()
         return self.buf.tobytes()
 
 
@@ -260,7 +268,7 @@ def limb_joint_states(body: BodyTruth, ts: bytes) -> bytes:
 
 def body_truth(body: BodyTruth, ts: bytes, t_s: float) -> bytes:
     """mgemu.BodyTruth."""
-    p = wire.packed_doubles
+    p = wire.packed_floats
     return b"".join(
         (
             ts,
@@ -277,7 +285,7 @@ def body_truth(body: BodyTruth, ts: bytes, t_s: float) -> bytes:
 def _contact_set(body: BodyTruth) -> bytes:
     f = np.reshape(body.foot_force_W, (-1, 3))
     flags = np.any(f != 0.0, axis=1).tolist()
-    return wire.packed_doubles(_CSET["foot_force_W"], f) + wire.packed_bools(
+    return wire.packed_floats(_CSET["foot_force_W"], f) + wire.packed_bools(
         _CSET["in_contact"], flags
     )
 
@@ -307,7 +315,7 @@ def _extra(extra: dict[str, float]) -> bytes:
 
 def controller_state(rec: CycleRecord, ts: bytes) -> bytes:
     """mgemu.ControllerState."""
-    p = wire.packed_doubles
+    p = wire.packed_floats
     return b"".join(
         (
             ts,
@@ -334,9 +342,9 @@ def cycle_messages(
     if "/controller/state" not in skip:
         out.append(("/controller/state", controller_state(rec, ts)))
     if "/wrench/raw" not in skip:
-        out.append(("/wrench/raw", ts + _t(t) + wire.packed_doubles(_WR, rec.wrench_raw_S)))
+        out.append(("/wrench/raw", ts + _t(t) + wire.packed_floats(_WR, rec.wrench_raw_S)))
     if "/wrench/compensated" not in skip:
-        msg = ts + _t(t) + wire.packed_doubles(_WC, rec.wrench_comp_B_W)
+        msg = ts + _t(t) + wire.packed_floats(_WC, rec.wrench_comp_B_W)
         out.append(("/wrench/compensated", msg))
     if "/arm/joint_states" not in skip:
         out.append(("/arm/joint_states", arm_joint_states(rec, ts)))

@@ -67,15 +67,24 @@ def test_new_log_exports_the_same_columns_as_the_json_log(new_log: Path, tmp_pat
     assert "wrench_S_fz_N" in got["wrench_raw.csv"]
 
 
+def _at_precision(values: np.ndarray) -> np.ndarray:
+    """The JSON log's float64 values as the protobuf log stores them (synth.logged)."""
+    return synth.logged(values) if values.dtype.kind == "f" else values
+
+
 def _same(a: CycleSeries, b: CycleSeries) -> None:
-    for name in ("t_s", "cycle", "wrench_raw_S", "q_arm_rad", "qd_arm_rad_s", "dx", "v"):
+    """a (protobuf) holds b's (JSON) cycles: times exact, quantities at the log's precision."""
+    for name in ("t_s", "cycle"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in ("wrench_raw_S", "q_arm_rad", "qd_arm_rad_s", "dx", "v"):
+        np.testing.assert_array_equal(getattr(a, name), synth.logged(getattr(b, name)), name)
     np.testing.assert_array_equal(a.safety_state, b.safety_state)
     assert a.extra.keys() == b.extra.keys()
     for which in ("truth", "reference"):
         x, y = getattr(a, which), getattr(b, which)
         for name in ("p_B_W", "q_limbs_rad", "foot_force_W", "in_contact", "vcom_W"):
-            np.testing.assert_array_equal(getattr(x, name), getattr(y, name), err_msg=name)
+            want = _at_precision(np.asarray(getattr(y, name)))
+            np.testing.assert_array_equal(getattr(x, name), want, err_msg=name)
 
 
 def test_new_log_reads_the_same_as_the_json_log(new_log: Path) -> None:
@@ -90,5 +99,6 @@ def test_new_log_reads_the_same_as_the_json_log(new_log: Path) -> None:
         assert list(a) == list(b), topic
         for key in a:
             if key not in ("log_time_ns", "t_s"):
-                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{topic} {key}")
+                want = _at_precision(np.asarray(b[key]))
+                np.testing.assert_array_equal(a[key], want, err_msg=f"{topic} {key}")
     np.testing.assert_allclose(new.series("/tf")["t_s"], old.series("/tf")["t_s"], atol=1e-9)
