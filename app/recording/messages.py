@@ -140,17 +140,17 @@ _K_QX, _K_QY, _K_QZ, _K_QW = (_Q[a] << 3 | wire.I64 for a in "xyzw")
 
 
 def _pose(p: Any, q_wxyz: Any) -> bytes:
-    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform, the
-    values rounded to float32 (see the module docstring)."""
-    p, q_wxyz = wire.as_float32(p).tolist(), wire.as_float32(q_wxyz).tolist()
+    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform (values
+    taken as they are: round them with wire.as_float32 first, see the module docstring)."""
     return _POSE.pack(
         _K_T, 27, _K_X, p[0], _K_Y, p[1], _K_Z, p[2],
         _K_R, 36, _K_QX, q_wxyz[1], _K_QY, q_wxyz[2], _K_QZ, q_wxyz[3], _K_QW, q_wxyz[0],
     )  # fmt: skip
 
 
-def _tf(ts: bytes, parent: str, child: str, p: Any, q_wxyz: Any) -> bytes:
-    return wire.length_delimited(_FTS, ts + _frames(parent, child) + _pose(p, q_wxyz))
+def _tf(ts: bytes, parent: str, child: str, pose: list[float]) -> bytes:
+    """A FrameTransform of pose (x, y, z, qw, qx, qy, qz) [m]."""
+    return wire.length_delimited(_FTS, ts + _frames(parent, child) + _pose(pose, pose[3:]))
 
 
 _RX_PI = (0.0, 1.0, 0.0, 0.0)
@@ -161,7 +161,9 @@ _IDENT = (1.0, 0.0, 0.0, 0.0)
 def _fixed_tfs(mount: MountChain) -> tuple[bytes, bytes, bytes]:
     """The bodies (after the timestamp) of the chain's fixed transforms: world -> arm_base,
     flange -> sensor, sensor -> astro_base (encoded once per mount)."""
-    h, hs, lm = mount.base_height_m, mount.sensor_height_m, mount.mount_length_m
+    h, hs, lm = wire.as_float32(
+        (mount.base_height_m, mount.sensor_height_m, mount.mount_length_m)
+    ).tolist()
     return (
         _frames(ch.FRAME_WORLD, ch.FRAME_ARM_BASE) + _pose((0.0, 0.0, h), _IDENT),
         _frames(ch.FRAME_FLANGE, ch.FRAME_SENSOR) + _pose((0.0, 0.0, hs), _IDENT),
@@ -177,20 +179,26 @@ def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
     d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
     q_W_F = quat_mul(q_W_B, _RX_PI)
     p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
+    bodies = [
+        (frame, body)
+        for frame, body in (
+            (ch.FRAME_TRUTH_ROBOT, rec.truth),
+            (ch.FRAME_REFERENCE_ROBOT, rec.reference),
+        )
+        if body is not None
+    ]
+    poses: list[Any] = [p_A_F, q_W_F, *(a for _, b in bodies for a in (b.p_B_W, b.quat_W_B))]
+    v = wire.as_float32(np.concatenate(poses, axis=None)).tolist()  # one rounding for all
     arm_base, sensor, robot = _fixed_tfs(mount)
     ld = wire.length_delimited
     out = [
         ld(_FTS, ts + arm_base),
-        _tf(ts, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE, p_A_F, q_W_F),
+        _tf(ts, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE, v[0:7]),
         ld(_FTS, ts + sensor),
         ld(_FTS, ts + robot),
     ]
-    for body, frame in (
-        (rec.truth, ch.FRAME_TRUTH_ROBOT),
-        (rec.reference, ch.FRAME_REFERENCE_ROBOT),
-    ):
-        if body is not None:
-            out.append(_tf(ts, ch.FRAME_WORLD, frame, body.p_B_W, body.quat_W_B))
+    for k, (frame, _) in enumerate(bodies, 1):
+        out.append(_tf(ts, ch.FRAME_WORLD, frame, v[7 * k : 7 * k + 7]))
     return b"".join(out)
 
 
@@ -326,10 +334,17 @@ def controller_state(rec: CycleRecord, ts: bytes) -> bytes:
             p(_CS["qd_cmd_rad_s"], rec.qd_cmd_rad_s),
             p(_CS["p_tip_W"], rec.p_tip_W),
             p(_CS["quat_W_tip"], rec.quat_W_tip),
-            wire.string(_CS["safety_state"], rec.safety_state),
-            wire.string(_CS["safety_reason"], rec.safety_reason),
-            _extra(rec.extra),
+            controller_suffix(rec),
         )
+    )
+
+
+def controller_suffix(rec: CycleRecord) -> bytes:
+    """The last fields of mgemu.ControllerState: safety state and reason, ``extra``."""
+    return (
+        wire.string(_CS["safety_state"], rec.safety_state)
+        + wire.string(_CS["safety_reason"], rec.safety_reason)
+        + _extra(rec.extra)
     )
 
 

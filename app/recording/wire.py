@@ -84,7 +84,8 @@ def packed_doubles(field: int, a: np.ndarray) -> bytes:
 def packed_floats(field: int, a: np.ndarray) -> bytes:
     """A packed ``repeated float`` field of the flattened array, rounded to float32
     (b'' when empty)."""
-    data = np.asarray(a, _F32).tobytes()
+    with np.errstate(over="ignore"):  # beyond float32's range (3.4e38): +-inf
+        data = np.asarray(a, _F32).tobytes()
     if not data:
         return b""
     return _len_prefix(field, len(data)) + data
@@ -93,7 +94,8 @@ def packed_floats(field: int, a: np.ndarray) -> bytes:
 def as_float32(a: object) -> np.ndarray:
     """Float64 values rounded to the nearest float32 (relative error <= 2**-24 = 6e-8): a
     double field of such values has zero low 29 mantissa bits, which compress."""
-    return np.asarray(a, _F32).astype(_F64)
+    with np.errstate(over="ignore"):
+        return np.asarray(a, _F32).astype(_F64)
 
 
 def packed_bools(field: int, flags: list[bool]) -> bytes:
