@@ -8,7 +8,8 @@ are appended). So the bodies of all those messages are laid out once per layout 
 byte template with the positions of every number; a cycle then costs one gather of its
 values into a flat float64 vector, one float32 rounding and three scatters into the
 template, instead of some 40 small encoder calls. ``/tf`` (its transforms each repeat the
-timestamp) and the strings use the reference encoders.
+timestamp) has a template per timestamp length; ``/controller/state``'s strings use the
+reference encoder.
 
 The reference (``messages.cycle_messages``) stays the readable definition;
 tests/recording/test_cycle_encoder.py checks the two agree to the byte on random records.
@@ -16,10 +17,12 @@ tests/recording/test_cycle_encoder.py checks the two agree to the byte on random
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from app.recording import channels as ch
 from app.recording import messages as msgs
 from app.recording import ring, wire
 from app.types.telemetry import CycleRecord
@@ -231,6 +234,54 @@ def _build(rec: CycleRecord) -> _Template | None:
 _F4, _F8 = np.dtype("<f4"), np.dtype("<f8")
 
 
+class _TfTemplate(NamedTuple):
+    """A /tf message with a timestamp of one length: everything but the timestamps and
+    the changing poses is fixed."""
+
+    buf: np.ndarray
+    ts_idx: np.ndarray
+    """Byte positions of the timestamp copies, one after the other."""
+    n_ts: int
+    pose_idx: np.ndarray
+    """Byte positions of the changing poses' doubles, in messages.tf_poses order."""
+
+
+@cache
+def _tf_template(ts_len: int, frames: tuple[str, ...], mount: msgs.MountChain) -> _TfTemplate:
+    """As messages.tf_message writes it (a timestamp of ts_len bytes, bodies ``frames``)."""
+    arm_base, sensor, robot = msgs._fixed_tfs(mount)
+    pose = msgs._pose((0.0,) * 3, (0.0,) * 4)  # its tags; the doubles are filled in
+    parts: list[bytes] = []
+    ts_pos: list[int] = []
+    pose_pos: list[int] = []
+    pos = 0
+    for fixed, parent, child in (
+        (arm_base, "", ""),
+        (None, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE),
+        (sensor, "", ""),
+        (robot, "", ""),
+        *((None, ch.FRAME_WORLD, f) for f in frames),
+    ):
+        rest = fixed if fixed is not None else msgs._frames(parent, child) + pose
+        head = wire.tag(msgs._FTS, wire.LEN) + wire.varint(ts_len + len(rest))
+        ts_pos.append(pos + len(head))
+        if fixed is None:
+            start = pos + len(head) + ts_len + len(rest) - len(pose)
+            pose_pos += [start + o for o in msgs.POSE_OFFSETS]
+        parts += [head, bytes(ts_len), rest]
+        pos += len(head) + ts_len + len(rest)
+    buf = np.frombuffer(bytearray(b"".join(parts)), dtype=np.uint8)
+    return _TfTemplate(buf, _bytes_of(ts_pos, ts_len), len(ts_pos), _bytes_of(pose_pos, 8))
+
+
+def tf_message(rec: CycleRecord, ts: bytes, mount: msgs.MountChain) -> bytes:
+    """messages.tf_message from its template."""
+    tpl = _tf_template(len(ts), msgs.tf_bodies(rec), mount)
+    tpl.buf[tpl.ts_idx] = np.frombuffer(ts * tpl.n_ts, dtype=np.uint8)
+    tpl.buf[tpl.pose_idx] = msgs.tf_poses(rec, mount).view(np.uint8)
+    return tpl.buf.tobytes()
+
+
 class CycleEncoder:
     """Encodes CycleRecords like ``messages.cycle_messages`` (one template per layout)."""
 
@@ -268,5 +319,5 @@ class CycleEncoder:
                     body += msgs.controller_suffix(rec)
                 out.append((topic, ts + body))
             if topic == "/arm/joint_states" and "/tf" not in skip:  # the reference's order
-                out.append(("/tf", msgs.tf_message(rec, ts, mount)))
+                out.append(("/tf", tf_message(rec, ts, mount)))
         return out

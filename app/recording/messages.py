@@ -171,24 +171,35 @@ def _fixed_tfs(mount: MountChain) -> tuple[bytes, bytes, bytes]:
     )
 
 
-def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
-    """foxglove.FrameTransforms: world -> arm_base -> flange -> sensor -> astro_base, plus
-    world -> truth/astro_base and world -> reference/astro_base when present."""
-    p_W_B, q_W_B = rec.p_tip_W, rec.quat_W_tip
-    l_BF = mount.sensor_height_m + mount.mount_length_m
-    d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
-    q_W_F = quat_mul(q_W_B, _RX_PI)
-    p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
-    bodies = [
-        (frame, body)
+def tf_bodies(rec: CycleRecord) -> tuple[str, ...]:
+    """The frames of rec's bodies on /tf (truth/astro_base, reference/astro_base when present)."""
+    return tuple(
+        frame
         for frame, body in (
             (ch.FRAME_TRUTH_ROBOT, rec.truth),
             (ch.FRAME_REFERENCE_ROBOT, rec.reference),
         )
         if body is not None
-    ]
-    poses: list[Any] = [p_A_F, q_W_F, *(a for _, b in bodies for a in (b.p_B_W, b.quat_W_B))]
-    v = wire.as_float32(np.concatenate(poses, axis=None)).tolist()  # one rounding for all
+    )
+
+
+def tf_poses(rec: CycleRecord, mount: MountChain) -> np.ndarray:
+    """The changing poses of /tf, rounded to float32: arm_base -> flange, then world -> each
+    of tf_bodies(rec), each (x, y, z, qw, qx, qy, qz) [m]."""
+    p_W_B, q_W_B = rec.p_tip_W, rec.quat_W_tip
+    l_BF = mount.sensor_height_m + mount.mount_length_m
+    d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
+    q_W_F = quat_mul(q_W_B, _RX_PI)
+    p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
+    bodies = [b for b in (rec.truth, rec.reference) if b is not None]
+    poses: list[Any] = [p_A_F, q_W_F, *(a for b in bodies for a in (b.p_B_W, b.quat_W_B))]
+    return wire.as_float32(np.concatenate(poses, axis=None))
+
+
+def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
+    """foxglove.FrameTransforms: world -> arm_base -> flange -> sensor -> astro_base, plus
+    world -> truth/astro_base and world -> reference/astro_base when present."""
+    v = tf_poses(rec, mount).tolist()
     arm_base, sensor, robot = _fixed_tfs(mount)
     ld = wire.length_delimited
     out = [
@@ -197,9 +208,13 @@ def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
         ld(_FTS, ts + sensor),
         ld(_FTS, ts + robot),
     ]
-    for k, (frame, _) in enumerate(bodies, 1):
+    for k, frame in enumerate(tf_bodies(rec), 1):
         out.append(_tf(ts, ch.FRAME_WORLD, frame, v[7 * k : 7 * k + 7]))
     return b"".join(out)
+
+
+POSE_OFFSETS = tuple(struct.calcsize("<" + _POSE.format[1:k]) for k in (4, 6, 8, 18, 12, 14, 16))
+"""Byte offsets in _pose's 63 bytes of x, y, z, qw, qx, qy, qz (the doubles of _POSE)."""
 
 
 class _JointsTemplate:
