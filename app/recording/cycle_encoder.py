@@ -308,7 +308,7 @@ class CycleEncoder:
         buf[tpl.idx64] = v[tpl.src64].view(np.uint8)
         if len(tpl.bool_pos):
             f = v[tpl.bool_src[:, None] + np.arange(3)]
-            buf[tpl.bool_pos] = np.any(f != 0.0, axis=1)
+            buf[tpl.bool_pos] = (f != 0.0).any(axis=1)
         data = buf.tobytes()
         ts = msgs.stamp(ns)
         out: list[tuple[str, bytes]] = []

@@ -34,7 +34,7 @@ import numpy as np
 
 from app.config import Config
 from app.errors import RecordingError
-from app.maths.rotations import quat_mul, quat_to_matrix
+from app.maths.rotations import quat_normalize
 from app.recording import channels as ch
 from app.recording import proto, wire
 from app.recording.codec import encode
@@ -186,11 +186,14 @@ def tf_bodies(rec: CycleRecord) -> tuple[str, ...]:
 def tf_poses(rec: CycleRecord, mount: MountChain) -> np.ndarray:
     """The changing poses of /tf, rounded to float32: arm_base -> flange, then world -> each
     of tf_bodies(rec), each (x, y, z, qw, qx, qy, qz) [m]."""
-    p_W_B, q_W_B = rec.p_tip_W, rec.quat_W_tip
+    px, py, pz = np.asarray(rec.p_tip_W, dtype=float).tolist()
+    qw, qx, qy, qz = np.asarray(rec.quat_W_tip, dtype=float).tolist()
+    w, x, y, z = quat_normalize((qw, qx, qy, qz)).tolist()
     l_BF = mount.sensor_height_m + mount.mount_length_m
-    d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
-    q_W_F = quat_mul(q_W_B, _RX_PI)
-    p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
+    # R_W_B (0, 0, l_BF): column z of quat_to_matrix(q_W_B), scaled
+    d = (2 * (x * z + w * y) * l_BF, 2 * (y * z - w * x) * l_BF, (1 - 2 * (x * x + y * y)) * l_BF)
+    q_W_F = (-qx, qw, qz, -qy)  # quat_mul(q_W_B, Rx(pi) = (0, 1, 0, 0)), written out
+    p_A_F = (px + d[0], py + d[1], pz + d[2] - mount.base_height_m)
     bodies = [b for b in (rec.truth, rec.reference) if b is not None]
     poses: list[Any] = [p_A_F, q_W_F, *(a for b in bodies for a in (b.p_B_W, b.quat_W_B))]
     return wire.as_float32(np.concatenate(poses, axis=None))

@@ -14,7 +14,8 @@ body truth) are ``float`` (float32, relative precision 6e-8), far finer than wha
 resolve: the F/T sensor's counts (~1e-3 of its range), encoder angles quantized to
 ~6e-6 rad, and the simulation's own integration and contact-solver error (1 ms steps).
 Foxglove's schemas fix double fields; app.recording.messages rounds those values to
-float32 too. Plan records (``/preview/*``) and ``extra`` stay float64. Logs written before
+float32 too (a value beyond float32's range, |x| > 3.4e38, becomes +-inf). Plan records
+(``/preview/*``) and ``extra`` stay float64. Logs written before
 this had double fields under the same names: a reader decodes them with the file's own
 schema records.
 
