@@ -321,6 +321,25 @@ class AdmittanceController:
         )
         return self._state
 
+    def with_own_inertia(self, q_W: np.ndarray, m_extra_kg: float) -> np.ndarray:
+        r"""(6,) input that, held over the next step, equals ``q_W`` minus ``m_extra_kg``
+        times the step's own acceleration on the translational axes [N]: the implicit
+        solution of :math:`q = q_W - m_e (v_n - v_{n-1})/\Delta t` with
+        :math:`v_n = \Phi_{10} dx + \Phi_{11} v + \Gamma_1 q` (the step's rows),
+
+        .. math:: q = \frac{q_W - m_e (\Phi_{10}\,dx + (\Phi_{11} - 1)\,v)/\Delta t}
+                        {1 + m_e \Gamma_1 / \Delta t}
+
+        (with K = C = 0: :math:`q = q_W\, m/(m + m_e)`). The body then moves as one of mass
+        :math:`m + m_e` driven by ``q_W``, with no lag on the added inertia."""
+        q = np.array(q_W, dtype=float)
+        M, u, dt = self._M, self._u, self._dt
+        for i in range(_N_LIN):
+            r = 6 + i
+            free = M[r, i] * u[i] + (M[r, r] - 1.0) * u[r]
+            q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * M[r, 12 + i] / dt)
+        return q
+
     def set_params(self, params: AdmittanceParams) -> None:
         """Swap parameters; validated and stability-checked first (a refusal changes nothing).
 

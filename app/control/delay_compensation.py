@@ -70,6 +70,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from app.config import Config
 from app.control.passivity import PassivityObserver, TwistDelayLine
 from app.model.pa10 import ArmFrames, PA10Kinematics
 
@@ -142,13 +143,21 @@ def tip_velocity_W(frames: ArmFrames, p_tip_W: np.ndarray, qd: np.ndarray) -> np
     return PA10Kinematics.jacobian_from_chain(frames, p_tip_W)[:3] @ np.asarray(qd, dtype=float)
 
 
+def predictor_lead_s(cfg: Config) -> float:
+    r"""How far ahead of the virtual body's pose the predictor puts the contact force [s]:
+    the zero-order hold (eq. 1 holds q over the cycle, so the force wanted is the one at
+    mid-cycle, :math:`\Delta t/2`) plus the sensor's averaging (a sample is the mean over
+    its period, centred half a sensor period, :math:`1/(2 f_s)`, before its time stamp)."""
+    return 0.5 * cfg.loop.dt + 0.5 / cfg.sensor.rate_hz
+
+
 V_FLOOR_M_S = 0.003
 """Velocity below which the stiffness regression is damped out [m/s]: its denominator gets
 the spread of ``window`` samples moving at this speed, so a body at rest reads k = 0."""
 
 
 class ForcePredictor:
-    """Contact-force prediction over the sensor delay by a contact-stiffness estimate
+    """Contact-force prediction over the loop delay by a contact-stiffness estimate
     (module docstring); translational axes, rotational ones pass through."""
 
     def __init__(
@@ -158,38 +167,51 @@ class ForcePredictor:
         sensor_delay_steps: int,
         window: int = 5,
         contact_threshold_N: float = 0.5,
+        accel_age_steps: int | None = None,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
         window: samples in the stiffness regression (>= 2) [cycles].
         contact_threshold_N: an axis is in contact (k estimated) while the contact force
         along it exceeds this [N]; below it k = 0, so sensor noise in free flight never
-        turns into a stiffness that the predictor would multiply by the delay's travel."""
+        turns into a stiffness that the predictor would multiply by the delay's travel.
+        accel_age_steps: age of the acceleration signal given to :meth:`step` [cycles]
+        (the encoder smoother's half-width); None: no signal, the difference of the
+        measured tip velocity (half a cycle old) is used. Wrench, acceleration and tip
+        position are paired at the older of the two ages (:attr:`pairing_steps`)."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        if sensor_delay_steps < 0 or window < 2:
+        if sensor_delay_steps < 0 or window < 2 or (accel_age_steps or 0) < 0:
             raise ValueError(
-                "sensor_delay_steps >= 0 and window >= 2 needed, "
-                f"got {sensor_delay_steps}, {window}"
+                "sensor_delay_steps >= 0, window >= 2 and accel_age_steps >= 0 needed, "
+                f"got {sensor_delay_steps}, {window}, {accel_age_steps}"
             )
         self.dt = float(dt)
         self.m_p = float(payload_mass_kg)
         self.delay_steps = int(sensor_delay_steps)
         self.window = int(window)
         self.contact_threshold_N = float(contact_threshold_N)
+        self.accel_age_steps = accel_age_steps
+        age = 0 if accel_age_steps is None else int(accel_age_steps)
+        self.pairing_steps = max(self.delay_steps, age)
+        """Age of the instant the force, acceleration and tip position are paired at
+        [cycles]."""
         self.eps_m2 = window * (window * window - 1) / 12.0 * (V_FLOOR_M_S * dt) ** 2
         self.k_N_m: tuple[float, ...] = (0.0, 0.0, 0.0)
         """Contact stiffness estimate of the last step, per translational axis [N/m]."""
-        self._past: deque[tuple[float, ...]] = deque(maxlen=sensor_delay_steps + 1)
+        self._f: deque[tuple[float, float, float]] = deque(
+            maxlen=self.pairing_steps - self.delay_steps + 1
+        )
+        self._a: deque[tuple[float, float, float]] = deque(maxlen=self.pairing_steps - age + 1)
+        self._p: deque[tuple[float, float, float]] = deque(maxlen=self.pairing_steps + 1)
         self._fc: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._x: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._v_prev: tuple[float, float, float] | None = None
 
     def reset(self) -> None:
         """Forget the history (emulation starts; the first cycles pass the wrench through)."""
-        self._past.clear()
-        self._fc.clear()
-        self._x.clear()
+        for d in (self._f, self._a, self._p, self._fc, self._x):
+            d.clear()
         self._v_prev = None
         self.k_N_m = (0.0, 0.0, 0.0)
 
@@ -205,42 +227,53 @@ class ForcePredictor:
             sxf += d * (f[axis] - fm)
         return max(-sxf / (sxx + self.eps_m2), 0.0)
 
+    def _acceleration(
+        self, v_tip_W: Sequence[float] | np.ndarray, a_tip_W: Sequence[float] | np.ndarray | None
+    ) -> tuple[float, float, float]:
+        if a_tip_W is not None:
+            return (float(a_tip_W[0]), float(a_tip_W[1]), float(a_tip_W[2]))
+        v = (float(v_tip_W[0]), float(v_tip_W[1]), float(v_tip_W[2]))
+        pv = self._v_prev if self._v_prev is not None else v
+        self._v_prev = v
+        inv = 1.0 / self.dt
+        return ((v[0] - pv[0]) * inv, (v[1] - pv[1]) * inv, (v[2] - pv[2]) * inv)
+
     def step(
         self,
         wrench_W: np.ndarray,
         v_tip_W: Sequence[float] | np.ndarray,
         p_tip_W: Sequence[float] | np.ndarray,
-        p_virtual_W: Sequence[float] | np.ndarray,
+        p_target_W: Sequence[float] | np.ndarray,
         a_tip_W: Sequence[float] | np.ndarray | None = None,
     ) -> np.ndarray:
-        """The wrench to feed eq. (1) this cycle [N, N m], (6,) in W.
+        """The contact wrench predicted at p_target_W [N, N m], (6,) in W: the payload's
+        inertial force removed (the caller supplies the emulated body's own).
 
         wrench_W: (6,) compensated measured wrench at B (``sensor_delay_steps`` old).
         v_tip_W, p_tip_W: measured velocity [m/s] and position [m] of B now (joints).
-        p_virtual_W: the virtual body's position now [m].
-        a_tip_W: B's acceleration signal [m/s^2] (a smoother's, itself some cycles old);
-        None: the difference of v_tip_W over the cycle. It is delayed like the positions.
+        p_target_W: where the contact force is wanted [m] (the virtual body, ahead by the
+        hold and the sensor's averaging, :class:`~app.control.virtual_body.AdmittanceInput`).
+        a_tip_W: B's acceleration ``accel_age_steps`` old [m/s^2] (the encoder smoother's);
+        None: the difference of v_tip_W over the cycle.
         """
-        vx, vy, vz = float(v_tip_W[0]), float(v_tip_W[1]), float(v_tip_W[2])
-        pv = self._v_prev if self._v_prev is not None else (vx, vy, vz)
-        self._v_prev = (vx, vy, vz)
-        inv = 1.0 / self.dt
-        a = ((vx - pv[0]) * inv, (vy - pv[1]) * inv, (vz - pv[2]) * inv)
-        if a_tip_W is not None:
-            a = (float(a_tip_W[0]), float(a_tip_W[1]), float(a_tip_W[2]))
-        self._past.append((*a, float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
-        old = self._past[0]  # tip acceleration and position when the sample was taken
+        a = self._acceleration(v_tip_W, a_tip_W)
         f = wrench_W.tolist() if isinstance(wrench_W, np.ndarray) else list(wrench_W)
+        self._f.append((f[0], f[1], f[2]))
+        self._a.append(a)
+        self._p.append((float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
         mp = self.m_p
-        fc = (f[0] + mp * old[0], f[1] + mp * old[1], f[2] + mp * old[2])
+        if len(self._p) <= self.pairing_steps:  # not yet a paired instant: pass through
+            return np.array((f[0] + mp * a[0], f[1] + mp * a[1], f[2] + mp * a[2], *f[3:6]))
+        fo, ao, xo = self._f[0], self._a[0], self._p[0]  # all of the pairing instant
+        fc = (fo[0] + mp * ao[0], fo[1] + mp * ao[1], fo[2] + mp * ao[2])
         self._fc.append(fc)
-        self._x.append((old[3], old[4], old[5]))
-        if len(self._fc) < self.window or len(self._past) <= self.delay_steps:
-            return np.asarray(wrench_W, dtype=float)
+        self._x.append(xo)
+        if len(self._fc) < self.window:
+            return np.array((*fc, *f[3:6]))
         th = self.contact_threshold_N
         k = tuple(  # in contact: the measured force too (acceleration noise is not contact)
-            self._stiffness(i) if abs(fc[i]) > th and abs(f[i]) > th else 0.0 for i in range(3)
+            self._stiffness(i) if abs(fc[i]) > th and abs(fo[i]) > th else 0.0 for i in range(3)
         )
         self.k_N_m = k
-        out = [fc[i] - k[i] * (float(p_virtual_W[i]) - old[3 + i]) - mp * a[i] for i in range(3)]
+        out = [fc[i] - k[i] * (float(p_target_W[i]) - xo[i]) for i in range(3)]
         return np.array((out[0], out[1], out[2], f[3], f[4], f[5]))

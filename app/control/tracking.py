@@ -32,6 +32,16 @@ which carries the payload's own (delayed) inertial force: measured on astro_land
 20 ms sensor delay, a 16 ms lead made free flight unstable; 12 ms stayed stable to 30 ms."""
 
 
+def command_path_lag_s(cfg: Config) -> float:
+    r"""The arm's first-order lag behind its command [s]: the command latency
+    (``controller.command_latency_s``) plus the drive's velocity lag
+    (``arm.servo.velocity_time_constant_s``). A lead of this much on the virtual
+    acceleration, :math:`u = v_v + (L + \tau)\,a_v`, undoes both to first order
+    (:math:`e^{-sL}/(1 + s\tau) \approx 1 - s(L + \tau)`); the joint servo itself passes a
+    velocity ramp without lag (:math:`1 - H(s) \propto s^2`)."""
+    return cfg.controller.command_latency_s + cfg.arm.servo.velocity_time_constant_s
+
+
 def tracking_twist_W(
     virtual: VirtualStep, T_W_B: SE3, k_track_1_s: float, lead_s: float
 ) -> np.ndarray:
@@ -123,10 +133,15 @@ class Tracker:
 
     @staticmethod
     def lead_of(cfg: Config) -> float:
-        """The feed-forward lead [s] of this configuration: 0 unless the delay-compensation
-        mode is 'lead'; there ``arm.ik.velocity_lead_s``, None: the loop delay capped at
-        AUTO_LEAD_MAX_S."""
-        if cfg.controller.delay_compensation.mode != "lead":
+        """The feed-forward lead [s] of this configuration: in delay-compensation mode
+        'lead' ``arm.ik.velocity_lead_s`` (None: the loop delay capped at
+        AUTO_LEAD_MAX_S); in mode 'predictor' the arm's command-path lag
+        (:func:`command_path_lag_s`: the predictor covers the sensor delay, this the arm's
+        own lag behind the virtual body); 0 otherwise ('off' is off)."""
+        mode = cfg.controller.delay_compensation.mode
+        if mode == "predictor":
+            return command_path_lag_s(cfg)
+        if mode != "lead":
             return 0.0
         configured = cfg.arm.ik.velocity_lead_s
         if configured is not None:

@@ -60,8 +60,14 @@ from app.control.admittance import (
     check_stable,
     ramp_params,
 )
-from app.control.delay_compensation import ForcePredictor, PassivityController, tip_velocity_W
+from app.control.delay_compensation import (
+    ForcePredictor,
+    PassivityController,
+    predictor_lead_s,
+    tip_velocity_W,
+)
 from app.control.inertial import InertialCompensation
+from app.control.joint_estimator import smoother_half_width
 from app.control.mass_stability import MassBound, check_masses, mass_bound
 from app.control.wrench import PayloadModel
 from app.maths import rotations as rot
@@ -151,17 +157,25 @@ class AdmittanceInput:
                 payload.mass_kg,
                 int(round(cfg.sensor.delay_s / self.dt)),
                 dc.window_cycles,
+                accel_age_steps=smoother_half_width(int(round(cfg.sensor.delay_s / self.dt))),
             )
             if dc.mode == "predictor"
             else None
         )
         """Contact-force predictor over the loop delay (mode 'predictor')."""
+        self.predict_ahead_s = predictor_lead_s(cfg)
+        """How far past the virtual body's pose the contact force is predicted [s]."""
         comp = cfg.controller.compensation
+        self.own_inertia_kg = (
+            payload.mass_kg if self.predictor is not None and not comp.inertial else 0.0
+        )
+        """Payload mass whose inertia eq. (1) adds itself (the predictor removes the
+        sensed one) [kg]."""
         self.inertial = (
             InertialCompensation(
                 self.dt,
                 payload.mass_kg,
-                # the predictor's output carries the payload's inertial force of now
+                # the predictor's force is already free of the payload's inertial force
                 0 if self.predictor is not None else int(round(cfg.sensor.delay_s / self.dt)),
                 comp.accel_window_cycles,
             )
@@ -208,16 +222,18 @@ class AdmittanceInput:
             a_tip = None
             if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
                 a_tip = tip_velocity_W(arm.frames, p_W_B, arm.qdd_rad_s2)
-            q_in = (
-                self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip) + self.external_W
-            )
+            target = virtual.p_W + self.predict_ahead_s * virtual.twist_W[:3]
+            q_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, target, a_tip) + self.external_W
         if self.inertial is not None:
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
             accel = None  # with the predictor: the same acceleration it put back
             if self.predictor is not None and arm.qdd_rad_s2 is not None:
                 J = PA10Kinematics.jacobian_from_chain(arm.frames, p_W_B)
                 accel = J @ arm.qdd_rad_s2
-            q_in = q_in + self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel, accel)
+            w_in = self.inertial.step(arm.frames, p_W_B, arm.qd_rad_s, com_rel, accel)
+            if self.predictor is not None:
+                w_in[:3] = 0.0  # the predictor's force is free of it already
+            q_in = q_in + w_in
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
 
@@ -325,6 +341,8 @@ class VirtualBody:
             adm = self.admittance
             v_before = adm.state.v_W
             q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm)
+            if self.inputs.own_inertia_kg > 0.0:
+                q_in = adm.with_own_inertia(q_in, self.inputs.own_inertia_kg)
             st = adm.step(q_in)
             accel = (st.v_W - v_before) / self.dt
             self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, accel, reading)

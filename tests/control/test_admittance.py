@@ -309,3 +309,32 @@ def test_states_are_snapshots() -> None:
     for a, b in zip(saved, (s1.p_W, s1.quat_W, s1.v_W, s1.dx), strict=True):
         np.testing.assert_array_equal(a, b)
     assert not np.array_equal(s1.v_W, s2.v_W) and s2.t_steps == 2
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    m=st.floats(0.5, 20.0),
+    m_extra=st.floats(0.0, 10.0),
+    K=st.floats(0.0, 5000.0) | st.just(0.0),
+    C=st.floats(0.0, 100.0) | st.just(0.0),
+    q=st.floats(-50.0, 50.0),
+    v0=st.floats(-1.0, 1.0),
+    compiled=st.booleans(),
+)
+def test_own_inertia_input_carries_the_steps_acceleration(
+    m: float, m_extra: float, K: float, C: float, q: float, v0: float, compiled: bool
+) -> None:
+    """with_own_inertia's input equals q_W - m_e a with a the step's own mean acceleration
+    (implicit, no lag), on every translational axis; with K = C = 0 it is q_W m/(m + m_e)."""
+    p = AdmittanceParams([m] * 3 + [1.0] * 3, [K] * 3 + [0.0] * 3, [C] * 3 + [0.0] * 3)
+    ctl = AdmittanceController(p, DT, "exact", compiled=compiled)
+    ctl.reset(np.zeros(3), IDENTITY, np.array([v0, -v0, 0.5 * v0, 0.0, 0.0, 0.0]))
+    ctl.step(np.array([q, 0.3 * q, -q, 0.0, 0.0, 0.0]))  # some dx before the checked step
+    q_W = np.array([q, -q, 2.0 * q, 0.1, 0.2, 0.3])
+    u = ctl.with_own_inertia(q_W, m_extra)
+    v_before = ctl.state.v_W.copy()
+    a = (ctl.step(u).v_W - v_before) / DT
+    np.testing.assert_allclose(u[:3], q_W[:3] - m_extra * a[:3], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(u[3:], q_W[3:])
+    if K == 0.0 and C == 0.0:
+        np.testing.assert_allclose(u[:3], q_W[:3] * m / (m + m_extra), rtol=1e-12)

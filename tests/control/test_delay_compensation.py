@@ -106,18 +106,23 @@ def test_predictor_recovers_the_undelayed_spring_force() -> None:
     assert out[2] == pytest.approx(truth[-1], rel=1e-3)
 
 
-def test_predictor_removes_then_restores_payload_inertia() -> None:
-    """A payload accelerating in free flight reads its inertial force now, not D ago."""
-    m_p, dt, d = 4.0, 1e-3, 5
-    pred = ForcePredictor(dt, m_p, sensor_delay_steps=d)
-    acc = lambda t: 0.5 * t  # noqa: E731  ramp of acceleration [m/s^2]
-    vel = lambda t: 0.25 * t * t  # noqa: E731
-    out = np.zeros(6)
+def test_predictor_removes_the_payload_inertia_of_the_sample_instant() -> None:
+    """A payload accelerating in free flight: the sensor reads -m_p a of D cycles ago, the
+    acceleration signal is h > D cycles old; paired at h, the output (the contact force) is
+    zero to rounding, and a newer or older pairing would not be."""
+    m_p, dt, d, h = 4.0, 1e-3, 5, 8
+    pred = ForcePredictor(dt, m_p, sensor_delay_steps=d, accel_age_steps=h)
+    assert pred.pairing_steps == h
+    acc = lambda t: 0.5 * t + 20.0 * t * t  # noqa: E731  [m/s^2]
     for k in range(40):
         t = k * dt
-        w = np.array([0.0, 0.0, -m_p * acc(t - d * dt + 0.5 * dt), 0.0, 0.0, 0.0])
-        out = pred.step(w, (0.0, 0.0, vel(t)), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-    assert out[2] == pytest.approx(-m_p * acc(39 * dt + 0.5 * dt), rel=1e-6)
+        w = np.array([0.0, 0.0, -m_p * acc(t - d * dt), 0.0, 0.0, 0.0])
+        out = pred.step(
+            w, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0, 0, acc(t - h * dt))
+        )
+        if k > h:
+            assert abs(out[2]) < 1e-12
+    assert abs(m_p * (acc(39 * dt - d * dt) - acc(39 * dt - h * dt))) > 1e-3
 
 
 def test_predictor_ignores_noise_in_free_flight() -> None:
@@ -138,6 +143,8 @@ def test_predictor_bad_arguments_are_refused() -> None:
         ForcePredictor(1e-3, 1.0, 5, window=1)
     with pytest.raises(ValueError, match="sensor_delay_steps >= 0"):
         ForcePredictor(1e-3, 1.0, -1)
+    with pytest.raises(ValueError, match="accel_age_steps >= 0"):
+        ForcePredictor(1e-3, 1.0, 5, accel_age_steps=-1)
 
 
 def test_tip_velocity_matches_finite_differences_of_the_point() -> None:

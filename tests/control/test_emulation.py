@@ -57,7 +57,9 @@ def test_held_pose_commands_no_motion(ctl):
 
 
 def test_upward_contact_force_makes_the_body_rise(ctl):
-    """An upward contact wrench under emulation accelerates the virtual body upward."""
+    """An upward contact wrench under emulation accelerates the virtual body upward, as a
+    body of the emulated mass (the predictor's preset: m plus the payload, whose inertia
+    eq. (1) supplies itself; the still arm's sensor reads none)."""
     q = _home(ctl.cfg)
     ctl.hold(q)
     ctl.emulate()
@@ -68,7 +70,8 @@ def test_upward_contact_force_makes_the_body_rise(ctl):
     for i in range(10):
         out = ctl.update(_arm(q), _sample(raw, i), HEALTHY, 0.0)
     assert out.v_W[2] > 0.0
-    expected = 10.0 / ctl.params.m[2] * 10 * ctl.dt
+    assert ctl.cfg.controller.delay_compensation.mode == "predictor"
+    expected = 10.0 / (ctl.params.m[2] + ctl.payload.mass_kg) * 10 * ctl.dt
     assert out.v_W[2] == pytest.approx(expected, rel=0.05)
     assert set(out.extra) == {"passivity_net_J", "model_energy_J", "pc_beta_1_s"}
 

@@ -65,11 +65,13 @@ def test_tracker_ik_realises_the_commanded_twist() -> None:
 @pytest.mark.parametrize(
     ("mode", "expected_s"),
     [("lead", min(CFG.sensor.delay_s + CFG.controller.command_latency_s, AUTO_LEAD_MAX_S)),
-     ("'off'", 0.0), ("passivity", 0.0), ("predictor", 0.0)],
+     ("'off'", 0.0), ("passivity", 0.0),
+     ("predictor", CFG.controller.command_latency_s + CFG.arm.servo.velocity_time_constant_s)],
 )  # fmt: skip
 def test_only_the_lead_mode_leads(mode: str, expected_s: float) -> None:
-    """Lead None: the loop delay (capped) in mode 'lead'; no lead in any other mode ('off'
-    is off)."""
+    """Lead None: the loop delay (capped) in mode 'lead'; the predictor leads by the arm's
+    command-path lag only (latency + drive lag, not the sensor delay it predicts over); no
+    lead otherwise ('off' is off)."""
     cfg = config.load("astro_landing", [f"controller.delay_compensation.mode={mode}"])
     assert Tracker.from_config(cfg, MOUNT.T_F_B).lead_s == pytest.approx(expected_s)
 

@@ -80,8 +80,9 @@ def test_prescribed_twist_integrates_pose() -> None:
 
 
 def test_emulation_follows_eq1_closed_form() -> None:
-    """Under a constant contact force, v_z(t) = v0 e^{-Ct/m} + (q/C)(1 - e^{-Ct/m}) with
-    q = F - m_e g: the emulated weight enters eq. (1)."""
+    """Under a constant contact force, v_z(t) = v0 e^{-Ct/M} + (q/C)(1 - e^{-Ct/M}) with
+    q = F - m_e g: the emulated weight enters eq. (1); M = m + m_p, the predictor's preset
+    (eq. 1 supplies the payload's inertia itself; the still arm's sensor reads none)."""
     cfg = _cfg()
     vb = _body(cfg)
     vb.hold(T_START)
@@ -93,8 +94,9 @@ def test_emulation_follows_eq1_closed_form() -> None:
     n = 300
     for _ in range(n):
         s = vb.step(wrench, _arm(cfg))
-    m, C = cfg.controller.m[2], cfg.controller.C[2]
-    q = F - emulated_body(cfg).mass_kg * G_CUSTOM
+    assert cfg.controller.delay_compensation.mode == "predictor"
+    m, C = emulated_body(cfg).mass_kg, cfg.controller.C[2]
+    q = F - m * G_CUSTOM
     decay = np.exp(-C * n * DT / m)
     assert s.twist_W[2] == pytest.approx(v0[2] * decay + q / C * (1.0 - decay), rel=1e-9)
     assert s.passivity is not None and s.passivity.model_energy_J > 0.0
@@ -133,8 +135,13 @@ def test_input_wrench_adds_external_and_emulated_weight() -> None:
 
 def test_input_wrench_inertial_term_is_the_measured_arm_acceleration() -> None:
     """With inertial compensation q gains m_payload times the arm's measured acceleration
-    (J qd differenced), not the virtual body's own acceleration."""
-    cfg = _cfg("controller.compensation.inertial=true", "sensor.delay_s=0")
+    (J qd differenced), not the virtual body's own acceleration (delay compensation off:
+    with the predictor the force it returns is already free of the payload's inertia)."""
+    cfg = _cfg(
+        "controller.compensation.inertial=true",
+        "sensor.delay_s=0",
+        "controller.delay_compensation.mode='off'",
+    )
     vb = _body(cfg)
     vb.hold(T_START)
     arm0 = _arm(cfg)
