@@ -6,36 +6,56 @@ the force rises and is pushed too hard while it falls, so it rebounds faster tha
 in. Two published remedies are implemented, both off by default, pure, explicit ``dt``.
 
 **Force predictor** (:class:`ForcePredictor`, ``mode: predictor``, the one that restores the
-restitution on the full testbed). A wrench sample arriving now is the contact force of
-``D = sensor.delay_s`` ago minus the payload's own inertial force then. The predictor
-removes that inertial force with the arm's *measured* tip acceleration of the same instant
-(from joint rates), estimates the local contact stiffness by regressing that contact force
-on the *measured* tip position of the same instants over the last ``N`` samples, and moves
-the contact force from where the tip was then to where the virtual body is now; the
-payload's inertial force of now is put back:
+restitution on the full testbed). A wrench sample arriving now is the mean contact force over
+the sensor period ending ``D = sensor.delay_s`` ago minus the payload's own inertial force
+then. The predictor works at one instant :math:`t_p = t - h` (``h = max(D, 5)`` cycles, the
+age of the encoder smoother's acceleration, :mod:`app.control.joint_estimator`; the sample is
+held ``h - D`` cycles): it removes the payload's inertial force with B's measured
+acceleration *of that instant* (the smoother over B's encoder-measured position), estimates
+the local contact stiffness by regressing that contact force on B's measured position of the
+same instants over the last ``N`` samples, and moves the force from where B was then to
+where the virtual body will be in the middle of this cycle:
 
-.. math::  F_c(t-D) = F_m(t) + m_p a_m(t - D), \qquad
+.. math::  F_c(t_p) = F_m(t_p) + m_p\,\hat a_B(t_p), \qquad
            \hat k = -\frac{\mathrm{cov}(F_c, x_m)}{\mathrm{var}(x_m)} \ge 0,
 
-.. math::  q(t) = F_c(t-D) - \hat k\,\big(x_v(t) - x_m(t-D)\big) - m_p a_m(t).
+.. math::  \hat F_c = F_c(t_p) - \hat k\,\big(x_v(t) + t_a v_v(t) - x_m(t_p)\big),
+           \qquad t_a = \Delta t/2 + 1/(2 f_s)
 
-On the simulated arm (encoders, :mod:`app.sim.arm_interface`) the acceleration is not the
-difference of measured joint rates (one encoder count would be a metre per second squared)
-but the encoder angles' quadratic smoother of
-:class:`~app.control.joint_estimator.JointAccelerationSmoother` (its docstring says how it
-pairs). An axis counts as in contact only while the measured force exceeds the threshold too,
-so an acceleration estimate's noise never turns into a (clipped, hence braking) stiffness.
-Pairing the force with the measured pose of the same instant makes the estimate and the
-prediction independent of the arm's servo lag and command latency (the virtual pose ``x_v``
-is where the arm is being sent). Only the known sensor delay is used; nothing from the
-simulator. This is force prediction from an estimated contact stiffness as in HIL contact
-simulators (K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid
-simulator", Advanced Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.).
-Splitting off the payload inertia matters: a prediction that also extrapolates
-``-m_p a`` puts a lead on the inertial feedback loop, unstable once
-:math:`(m_p/m)\sqrt{1+\omega^2 D^2} > 1` below the servo bandwidth (measured: a linear
-extrapolation of the raw wrench over 22 ms diverged in free flight). Rotational axes pass
-through unchanged.
+(:func:`predictor_lead_s`: eq. (1) holds its input over the cycle, and the sample is its
+period's mean, half a sensor period older than its time stamp). The payload's inertia is not
+put back from a measurement: eq. (1) supplies it itself, implicitly in the step
+(:meth:`~app.control.admittance.AdmittanceController.with_own_inertia`), so the virtual body
+moves as the emulated body of mass :math:`m + m_p` with no lag on that inertia; with
+``compensation.inertial`` (mass m) nothing is put back. The arm is led over its own
+command-path lag (:func:`app.control.tracking.command_path_lag_s`, latency plus drive lag:
+the predictor covers the sensor, the lead the arm). Every parameter is the loop model's
+(sensor delay and rate, cycle, command latency, drive lag), none fitted to a preset.
+
+Why each piece (measured on the short runs of astro_landing and velocity_profile, realistic
+arm, 0 and 10 ms): without the lead ahead :math:`t_a`, the ideal arm (exact encoders, no
+latency or drive lag) gains +2.5 / +3.5 % restitution at 0 ms on both (the 1.25 ms of hold
+and sensor mean acting as a delay, 2.5 %/ms and 3.5 %/ms); the former pairing (the
+smoother's acceleration of ``h + D`` ago with the sample of ``D``, the inertial force put back
+from the extrapolated measured acceleration) left the two presets at +3.6 % and -0.5 %
+because the residual inertial force and the arm's lag mattered with opposite signs for a
+stiff spring and a damped mat; with the exact pairing and the implicit inertia the ideal arm
+is within 1 % on both at 0 and 10 ms, and the realistic arm's remaining error (vp +2.8 %,
+astro -4.9 % at 10 ms) was the arm's 4 ms command-path lag: the physical body overshoots the
+virtual one when contact ends (velocity_profile: virtual rebound 0.0843 m/s, the body's
+0.0879 m/s at contact end). With the lead: within 1 % on both. The smoother runs over B's
+position, not over the joint angles: :math:`J\ddot q` misses :math:`\dot J\dot q`
+(~0.03 m/s^2 at 0.13 m/s), a steady false force that tipped ASTRO over 3 s of flight.
+
+An axis counts as in contact only while the measured force exceeds the threshold too, so an
+acceleration estimate's noise never turns into a (clipped, hence braking) stiffness. This is
+force prediction from an estimated contact stiffness as in HIL contact simulators
+(K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid simulator", Advanced
+Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.). Splitting off the payload
+inertia matters: a prediction that also extrapolates ``-m_p a`` puts a lead on the inertial
+feedback loop, unstable once :math:`(m_p/m)\sqrt{1+\omega^2 D^2} > 1` below the servo
+bandwidth (measured: a linear extrapolation of the raw wrench over 22 ms diverged in free
+flight). Rotational axes pass through unchanged.
 
 **Passivity controller** (:class:`PassivityController`, ``mode: passivity``): the observer /
 controller (PO/PC) of

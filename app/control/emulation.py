@@ -42,7 +42,7 @@ from app.maths.rotations import quat_to_matrix
 from app.maths.se3 import SE3
 from app.model.astro import posture_com_shift_B, sagged_posture_rad
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
-from app.model.pa10 import PA10Kinematics
+from app.model.pa10 import ArmFrames, PA10Kinematics
 from app.types.rig import ArmState, DriverHealth, WrenchSample
 
 _NO_WRENCH = np.full(6, np.nan)
@@ -79,13 +79,26 @@ class ControllerOutput:
 
 
 def joint_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
-    """The arm's joint accelerations at the F/T sample's age, for the force predictor
-    (None in other modes): a window of half-width
+    """The arm's joint accelerations at the F/T sample's age, for the angular part of the
+    inertial compensation with the force predictor (None otherwise): a window of half-width
     :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay."""
-    if cfg.controller.delay_compensation.mode != "predictor":
+    if cfg.controller.delay_compensation.mode != "predictor" or not (
+        cfg.controller.compensation.inertial
+    ):
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
     return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps))
+
+
+def tip_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
+    """B's acceleration in W at the F/T sample's age for the force predictor (None in other
+    modes): the same smoother over B's measured position, so the acceleration is the
+    position's own second derivative (J qdd alone misses J' qd, ~v^2 / 0.5 m: 0.03 m/s^2 at
+    0.13 m/s, a steady 0.15 N on the payload's inertial force)."""
+    if cfg.controller.delay_compensation.mode != "predictor":
+        return None
+    delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
+    return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps), size=3)
 
 
 class EmulationController:
@@ -122,8 +135,10 @@ class EmulationController:
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
         self.estimator = joint_estimator_from_config(cfg)
-        """Joint accelerations at the F/T sample's age for the force predictor (None in
-        other modes)."""
+        """Joint accelerations at the F/T sample's age (predictor with inertial compensation;
+        None otherwise)."""
+        self.tip_estimator = tip_estimator_from_config(cfg)
+        """B's acceleration in W at the F/T sample's age for the force predictor."""
         self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None
         self._last_seq = -1
         self._age = 0
@@ -272,6 +287,14 @@ class EmulationController:
             self._age += 1
         return self._age
 
+    def _measurement(
+        self, arm: ArmState, frames: ArmFrames, poses: MountPoses, qdd: np.ndarray | None
+    ) -> ArmMeasurement:
+        """The arm's measurement for the virtual stage (B's smoothed acceleration added)."""
+        est = self.tip_estimator
+        a_tip = est.update(poses.T_W_B.p, arm.t_s) if est is not None else None
+        return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip)
+
     def update(
         self, arm: ArmState, wrench: WrenchSample | None, health: DriverHealth, t_s: float
     ) -> ControllerOutput:
@@ -286,13 +309,13 @@ class EmulationController:
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
-            virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
+            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd))
             tracking = stages.track(arm.q_rad, front, virtual)
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-            virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
+            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd))
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(

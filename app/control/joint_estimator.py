@@ -23,26 +23,14 @@ with :math:`h = \max(D/\Delta t, h_{min})` cycles, :math:`\overline{j^2}` the me
 are the measurement; the reported velocity is not used (it is a function of the same angle
 samples: no information they lack, only its filter's lag and noise).
 
-How the predictor uses it: as its acceleration signal, delayed by D like the tip positions.
-With h = D its output is then :math:`F_m + m_p a(t-2D) - m_p a(t-D) - \hat k\,\Delta x =
-F_c(t-D) - \hat k\,\Delta x - m_p\,[2a(t-D) - a(t-2D)]`: the payload's inertial force now
-from the acceleration extrapolated linearly over the delay (the stiffness regression's
-force is shifted by :math:`m_p(a(t-2D) - a(t-D))`). Measured on astro_landing at 10 ms:
--1.7 % restitution error; pairing the regression's force exactly (a(t - D)) with the same
-extrapolation: -3.5 %; the virtual body's acceleration as "now": the arm rocks and faults
-on the sensor's torque range (Ty); no extrapolation (a(t - D) as "now"): -13 %.
-
-The exact pairing is right for velocity_profile and wrong for astro_landing (measured at
-10 ms, realistic arm; the present pairing: +4.1 % and -1.7 %): a(t - D) for both the
-regression's force and the put-back gives +0.04 % (5 ms: -0.3 %) on velocity_profile but
--12.9 % (5 ms: -7.0 %) on astro_landing; with a linear extrapolation as the put-back,
-+3.3 % and -3.5 %. Likely why: astro_landing's mat is damped (zeta = 0.7, 535 N s/m);
-over 10 ms its damper force changes by c dv ~ 7 N of a 32 N peak, which a stiffness-only
-prediction cannot move, and the present pairing's extra inertial term stands in for it.
-A regression on position and (encoder) velocity with the exact pairing gives astro_landing
-+1.6 % (0 / 5 / 20 ms: +1.9 / +2.2 / -4.3 %) with a 20-cycle window but velocity_profile
-+4.4 %, and +0.9 % / -10.6 % with 5 cycles: no setting serves both yet, so the present
-pairing stays.
+How the predictor uses it (:mod:`app.control.delay_compensation`): over B's measured
+position (``size=3``), so the estimate is B's acceleration with the :math:`\dot J \dot q`
+term that :math:`J\ddot q` misses; the predictor holds the wrench sample until it is as old
+(h cycles) and removes the payload's inertial force with the acceleration of that instant.
+The joint-angle smoother serves the angular part of the inertial compensation with the
+predictor. (The former pairing, the acceleration of h + D ago with the sample of D and a
+put-back extrapolated from it, left velocity_profile +3.6 % and astro_landing -0.5 % apart at
+10 ms; :mod:`app.control.delay_compensation` says what the two presets disagreed about.)
 """
 
 from __future__ import annotations
@@ -82,22 +70,24 @@ class JointAccelerationSmoother:
     :func:`quadratic_acceleration_weights`.
     """
 
-    def __init__(self, dt: float, half_width: int) -> None:
-        """dt: control period [s]. half_width: h [cycles] (>= 1); the estimate is h old."""
+    def __init__(self, dt: float, half_width: int, size: int = N_JOINTS) -> None:
+        """dt: control period [s]. half_width: h [cycles] (>= 1); the estimate is h old.
+        size: length of a sample (7 joint angles; 3 for B's position in W, whose second
+        derivative is then the tip acceleration with the J' qd term J qdd leaves out)."""
         self.half_width = int(half_width)
         self.weights = quadratic_acceleration_weights(self.half_width, dt)
         n = len(self.weights)
         self.span_s = (n - 1) * dt
         """Time the window covers [s]."""
         self._tol_s = 0.25 * dt
-        self._q = np.zeros((n, N_JOINTS))
+        self._q = np.zeros((n, size))
         self._t = np.zeros(n)
         self._w = np.zeros(n)
         self._x = np.zeros(n)
         self._head = 0
         self._count = 0
         self._t_first = 0.0
-        self.qdd_rad_s2 = np.zeros(N_JOINTS)
+        self.qdd_rad_s2 = np.zeros(size)
         """(7,) joint accelerations at the window's mean time, about h cycles ago
         [rad/s^2] (0 until the window is covered)."""
 

@@ -18,12 +18,14 @@ circle, with the residual :math:`Q` of the compensation scheme:
   velocity-estimate lag :math:`F_e`) against the one the sensor saw; with the encoders on
   the measured velocity is the difference of angle samples, :math:`(z-1)/(z\,dt)\,x_{arm}`,
   not the servo's instantaneous one;
-- ``smoothed`` (``compensation.inertial`` with the ``predictor``): the predictor pairs the
-  sample with the encoder smoother's acceleration of D cycles ago and the inertial term
-  cancels its put-back, so :math:`Q = z^{-D}\,(P - S\,P_x)`, with :math:`S` the smoother
-  (:func:`smoothed_response`, half-width :math:`h = \max(D, 5)`: it reads the acceleration
-  h cycles back, so the pairing is :math:`h` cycles late on the sample) and :math:`P_x`
-  the arm's sampled position per unit virtual acceleration.
+- ``smoothed`` (``compensation.inertial`` with the ``predictor``): the predictor holds the
+  sample until it is as old as the encoder smoother's acceleration and removes the payload's
+  inertial force with it, so :math:`Q = z^{-h} P - S\,P_x`, with :math:`S` the smoother
+  (:func:`smoothed_response`, half-width :math:`h = \max(D, 5)`, it reads the acceleration
+  h cycles back) and :math:`P_x` the arm's sampled position per unit virtual acceleration.
+  (Without ``compensation.inertial`` the predictor has eq. (1) supply the payload's inertia
+  itself, :math:`(m + m_p)\,a_v = -m_p Q a_v`, more stable than ``none``, whose bound is
+  kept for it as the conservative one.)
 
 :math:`P` is the arm's tracking of the virtual body (:mod:`app.control.tracking`): the
 command :math:`u = v_v^+ + t_{lead} a_v (+ w) + k (x_v^+ - x_{arm})` (``w`` the optional
@@ -252,9 +254,10 @@ def residual(model: LoopModel) -> tuple[Poly, Poly]:
     if model.scheme == "virtual":
         minus_prev = (np.array([-1.0]), _zpow(1))
         return _add(sensed, minus_prev)
-    if model.scheme == "smoothed":  # the predictor's pairing: the smoother D cycles back
-        paired = _mul(_delay(D), smoothed_response(model))
-        return _add(sensed, (-paired[0], paired[1]))
+    if model.scheme == "smoothed":  # the predictor's pairing: sample held to the smoother's age
+        held = _mul(_delay(max(model.smoother_half_width, D)), P)
+        paired = smoothed_response(model)
+        return _add(held, (-paired[0], paired[1]))
     w = model.accel_window_cycles
     lag = max(D - (w - 1) // 2, 0)
     window = (np.ones(w) / w, _zpow(w - 1))  # (1 + z^-1 + ... + z^-(w-1)) / w

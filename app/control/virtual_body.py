@@ -94,6 +94,9 @@ class ArmMeasurement(NamedTuple):
     """(7,) joint accelerations at the F/T sample's age [rad/s^2]
     (:class:`~app.control.joint_estimator.JointAccelerationSmoother`; None: the predictor
     differences the measured tip velocity)."""
+    a_tip_W: np.ndarray | None = None
+    """(3,) B's acceleration in W at the F/T sample's age [m/s^2] (the smoother over B's
+    measured position; None: J qdd, or the predictor differences the tip velocity)."""
 
 
 @dataclass(frozen=True)
@@ -219,8 +222,8 @@ class AdmittanceInput:
         p_W_B = arm.poses.T_W_B.p
         if self.predictor is not None:
             v_tip = tip_velocity_W(arm.frames, p_W_B, arm.qd_rad_s)
-            a_tip = None
-            if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
+            a_tip = arm.a_tip_W
+            if a_tip is None and arm.qdd_rad_s2 is not None:  # J qdd: J' qd is left out
                 a_tip = tip_velocity_W(arm.frames, p_W_B, arm.qdd_rad_s2)
             target = virtual.p_W + self.predict_ahead_s * virtual.twist_W[:3]
             q_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, target, a_tip) + self.external_W

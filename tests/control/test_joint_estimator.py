@@ -127,3 +127,25 @@ def test_cubic_motion_is_read_at_the_window_centre() -> None:
         t = k * DT
         out = sm.update(np.full(7, t**3), t)
     np.testing.assert_allclose(out, 6.0 * (29 - h) * DT, rtol=1e-6)
+
+
+def test_tip_smoother_reads_the_centripetal_acceleration_j_qdd_misses() -> None:
+    """Joints turning at constant rates (qdd = 0, so J qdd = 0): the smoother over B's
+    position (the force predictor's) reads B's true acceleration J' qd, h cycles back (to
+    the central difference of the fk positions), not zero."""
+    from app.config import load
+    from app.control.emulation import EmulationController, tip_estimator_from_config
+
+    cfg = load("astro_landing", ["sensor.delay_s=0.01"])
+    ctl = EmulationController(cfg)
+    est = tip_estimator_from_config(cfg)
+    assert est is not None and est.half_width == 10
+    dt, q0 = cfg.loop.dt, np.radians(cfg.arm.home_deg)
+    qd = np.array([0.05, -0.1, 0.08, 0.15, -0.05, 0.1, 0.0])
+    p = lambda t: ctl.poses(q0 + qd * t).T_W_B.p  # noqa: E731
+    for k in range(40):
+        a = est.update(p(k * dt), k * dt)
+    t_c = 29 * dt  # the window's centre, h cycles before the last sample
+    true_a = (p(t_c + dt) - 2.0 * p(t_c) + p(t_c - dt)) / dt**2
+    assert np.linalg.norm(true_a) > 0.005  # J' qd is there
+    np.testing.assert_allclose(a, true_a, atol=2e-4 * np.linalg.norm(true_a) + 1e-7)

@@ -57,7 +57,8 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
     substeps per cycle, behind the command path's latency and first-order lag as
     ServoCommandPath steps them; the sensor through a FIFO; the measured velocity either the
     servo's own or (encoders) the filtered difference of position samples; the smoother's
-    acceleration as the least-squares quadratic through the last 2h + 1 positions
+    acceleration as the least-squares quadratic through the last 2h + 1 positions (paired
+    with the sample held until it is as old, as the predictor does)
     (np.polyfit, independent of the z-domain algebra under test)."""
     dt, w, z = model.dt, model.servo_omega_n_rad_s, model.servo_zeta
     D, L, win = model.sensor_delay_cycles, model.command_latency_cycles, model.accel_window_cycles
@@ -73,19 +74,20 @@ def _simulate(model: LoopModel, m_kg: float, seconds: float) -> np.ndarray:
     v_arm = deque([0.0] * (D + win + 2), maxlen=D + win + 2)
     x_arm = deque([0.0] * (2 * h + 1), maxlen=2 * h + 1)
     smoothed = deque([0.0] * (D + 1), maxlen=D + 1)
-    a_arm = deque([0.0] * (D + 1), maxlen=D + 1)
+    held = max(h, D) if model.scheme == "smoothed" else D  # the predictor holds it to age h
+    a_arm = deque([0.0] * (held + 1), maxlen=held + 1)
     lag = max(D - (win - 1) // 2, 0)
     t_fit = np.arange(2 * h + 1) * dt
     out = []
     for k in range(int(seconds / dt)):
-        f_s = -M_P * a_arm[0]  # the sample is D cycles old
+        f_s = -M_P * a_arm[0]  # the sample is D cycles old (held to h: the predictor)
         smoothed.append(2.0 * np.polyfit(t_fit, np.array(x_arm), 2)[0])
         if model.scheme == "virtual":
             c = M_P * a_prev
         elif model.scheme == "measured":
             c = M_P * (v_arm[-1 - lag] - v_arm[-1 - lag - win]) / (win * dt)
-        elif model.scheme == "smoothed":
-            c = M_P * smoothed[0]
+        elif model.scheme == "smoothed":  # paired with the sample held to the smoother's age
+            c = M_P * smoothed[-1]
         else:
             c = 0.0
         kick = 1.0 if k == 0 else 0.0  # an impulse of 1 N s / dt at the start
