@@ -478,9 +478,11 @@ class DelayCompensationConfig(_Model):
     mode: Literal["off", "lead", "predictor", "passivity"] = "lead"
     """'off': nothing compensates the loop delay (no arm lead either). 'lead': the arm is
     commanded the virtual velocity plus arm.ik.velocity_lead_s times its acceleration.
-    'predictor': the contact force moved over the sensor delay by an estimated contact
-    stiffness, payload inertia split off with the tip acceleration smoothed from the
-    encoder angles (app.control.delay_compensation, app.control.joint_estimator).
+    'predictor': the contact force moved over the sensor delay (and the sample's averaging
+    and the hold) by an estimated contact stiffness, payload inertia removed with the tip
+    acceleration of the same instant smoothed from the encoder-measured tip position and
+    supplied by eq. (1) itself; the arm led by its command-path lag (command latency + drive
+    lag) (app.control.delay_compensation, app.control.joint_estimator).
     'passivity': time-domain passivity observer + controller (Ryu & Hannaford) that
     dissipates the energy loop delay injects (over-compensates on compliant limbs)."""
     threshold_J: Annotated[float, Field(ge=0.0, le=1e3)] = 0.0

@@ -41,17 +41,17 @@ def test_01_landing_matches_the_reference() -> None:
 
 
 def test_02_sweep_prints_one_row_per_delay() -> None:
-    """The sweep example prints a row per delay for each arm; with no delay anywhere (the
-    ideal arm, no sensor delay) the emulation matches (+2.5 %). The realistic arm's own
-    latency and drive lag leave +4.0 % at zero sensor delay today, against issue 11's 2 %
-    aim: guarded here so it cannot grow unnoticed, not accepted as met."""
+    """The sweep example prints a row per delay for each arm; every row is within issue
+    11's 2 % of the reference (measured: realistic arm -0.7 % / -0.0 %, ideal arm -0.4 % /
+    +0.1 % at 0 / 10 ms sensor delay; the former predictor left +4.0 % on the realistic arm).
+    """
     out = run("02_sweep.py", "--short")
     row = r"^\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)\s+([+-][\d.]+)$"
     realistic, ideal = (re.findall(row, part, re.M) for part in out.split("ideal arm:"))
     for rows in (realistic, ideal):
         assert [float(r[0]) for r in rows] == [0.0, 10.0]
-    assert abs(float(ideal[0][3])) < 3.0
-    assert abs(float(realistic[0][3])) < 5.0
+    for rows in (realistic, ideal):
+        assert all(abs(float(r[3])) < 2.0 for r in rows), rows
 
 
 def test_03_read_log_writes_the_plot(tmp_path: Path) -> None:
