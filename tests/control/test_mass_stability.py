@@ -164,8 +164,8 @@ def test_former_scheme_bound_explains_the_divergence() -> None:
 
 def test_unstable_mass_is_refused_naming_the_bound() -> None:
     """Without inertial compensation a 0.7 kg virtual mass is below the bound (1.15 kg with
-    the realistic arm and the predictor's 4 ms arm lead): the controller refuses it at construction, naming controller.m[0]
-    and the bound in kg."""
+    the realistic arm and the predictor's 4 ms arm lead): the controller refuses it at
+    construction, naming controller.m[0] and the bound in kg."""
     cfg = _cfg("controller.m=[0.7,0.7,0.7,0.5,0.5,0.5]")
     bound = mass_bound(cfg, EmulationController.payload_model(cfg).mass_kg)
     assert 0.7 < bound.mass_kg < 4.62
