@@ -165,12 +165,14 @@ def test_tip_velocity_matches_finite_differences_of_the_point() -> None:
 # ------------------------------------------------------------------ full simulation
 
 
-def _restitution_error_pct(delay_s: float, mode: str, *extra: str) -> float:
+def _restitution_error_pct(
+    delay_s: float, mode: str, *extra: str, preset: str = "astro_landing"
+) -> float:
     from app.config import load
     from app.experiments.runner import run_experiment
 
     cfg = load(
-        "astro_landing",
+        preset,
         [f"sensor.delay_s={delay_s}", f'controller.delay_compensation.mode="{mode}"', *extra],
     )
     s = run_experiment(cfg).summary
@@ -183,6 +185,14 @@ def _restitution_error_pct(delay_s: float, mode: str, *extra: str) -> float:
 def test_astro_landing_restitution_within_2_percent_at_10_ms() -> None:
     """With the predictor on, a 10 ms sensor delay leaves e within 2 % of the reference."""
     assert abs(_restitution_error_pct(0.01, "predictor")) <= 2.0
+
+
+@pytest.mark.slow
+def test_velocity_profile_restitution_within_2_percent_at_10_ms() -> None:
+    """The stiff elastic pad too (the predictor's loop model serves both presets, nothing
+    tuned per preset): at 10 ms sensor delay, realistic arm, e within 2 % of the reference
+    (measured +0.55 %; the former pairing +3.65 %)."""
+    assert abs(_restitution_error_pct(0.01, "predictor", preset="velocity_profile")) <= 2.0
 
 
 @pytest.mark.slow
