@@ -293,12 +293,18 @@ class EmulationController:
         return self._age
 
     def _measurement(
-        self, arm: ArmState, frames: ArmFrames, poses: MountPoses, qdd: np.ndarray | None
+        self,
+        arm: ArmState,
+        frames: ArmFrames,
+        poses: MountPoses,
+        qdd: np.ndarray | None,
+        J_B_W: np.ndarray | None = None,
     ) -> ArmMeasurement:
-        """The arm's measurement for the virtual stage (B's smoothed acceleration added)."""
+        """The arm's measurement for the virtual stage (B's smoothed acceleration added;
+        J_B_W: B's Jacobian when the compiled front end computed it)."""
         est = self.tip_estimator
         a_tip = est.update(poses.T_W_B.p, arm.t_s) if est is not None else None
-        return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip)
+        return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
 
     def update(
         self, arm: ArmState, wrench: WrenchSample | None, health: DriverHealth, t_s: float
@@ -314,7 +320,9 @@ class EmulationController:
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
-            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd))
+            virtual = self.virtual.step(
+                w_B, self._measurement(arm, frames, poses, qdd, front.J_B_W)
+            )
             tracking = stages.track(arm.q_rad, front, virtual)
         else:
             frames = self.kin.chain(arm.q_rad)
