@@ -12,12 +12,12 @@ then. The predictor works at one instant :math:`t_p = t - h` (``h = max(D, 5)`` 
 age of the encoder smoother's acceleration, :mod:`app.control.joint_estimator`; the sample is
 held ``h - D`` cycles): it removes the payload's inertial force with B's measured
 acceleration *of that instant* (the smoother over B's encoder-measured position), estimates
-the local contact stiffness by regressing that contact force on B's measured position of the
-same instants over the last ``N`` samples, and moves the force from where B was then to
+the local contact stiffness by regressing the measured force on B's measured position of
+the same instants over the last ``N`` samples, and moves the force from where B was then to
 where the virtual body will be in the middle of this cycle:
 
 .. math::  F_c(t_p) = F_m(t_p) + m_p\,\hat a_B(t_p), \qquad
-           \hat k = -\frac{\mathrm{cov}(F_c, x_m)}{\mathrm{var}(x_m)} \ge 0,
+           \hat k = -\frac{M}{M - m_p}\,\frac{\mathrm{cov}(F_m, x_m)}{\mathrm{var}(x_m)} \ge 0,
 
 .. math::  \hat F_c = F_c(t_p) - \hat k\,\big(x_v(t) + t_a v_v(t) - x_m(t_p)\big),
            \qquad t_a = \Delta t/2 + 1/(2 f_s)
@@ -46,6 +46,21 @@ virtual one when contact ends (velocity_profile: virtual rebound 0.0843 m/s, the
 0.0879 m/s at contact end). With the lead: within 1 % on both. The smoother runs over B's
 position, not over the joint angles: :math:`J\ddot q` misses :math:`\dot J\dot q`
 (~0.03 m/s^2 at 0.13 m/s), a steady false force that tipped ASTRO over 3 s of flight.
+
+The stiffness comes from the measured force, not from :math:`F_c`: eq. (1) accelerates B by
+the contact force over the mass it moves, :math:`M` (:math:`\ddot x_B = F_c/M` along the
+contact, the arm tracking it), so the payload's inertial force takes :math:`m_p/M` of every
+change of :math:`F_c` and the measured force's stiffness is :math:`k\,(M - m_p)/M`. The
+smoother's acceleration carries the encoders' quantization (:math:`m_p \hat a_B` about
+0.5 N rms at h = 5, against the sensor's 0.0125 N): regressed, it reads a stiffness of
+about :math:`5000` N/m at 0.03 m/s whatever the contact, which the clip at 0 rectifies into
+a push against the motion, and the h + t_a of travel multiplies it. Measured on the
+``soft_landing`` plan (limbs crouching in free flight, their reaction on the sensor
+0.5-1 N, above the contact threshold): that regression pushed 47 mN s against the fall over
+the 0.4 s crouch (3.2 mm/s on the 14.6 kg body; touchdown +99 ms late against the
+free-floating reference), the measured force's 8.8 mN s (+10 ms). (With ``M < 2 m_p``, a
+light virtual mass with inertial compensation, the gain would amplify the sensor's noise:
+:math:`F_c` is regressed there.)
 
 An axis counts as in contact only while the measured force exceeds the threshold too, so an
 acceleration estimate's noise never turns into a (clipped, hence braking) stiffness. This is
@@ -188,6 +203,7 @@ class ForcePredictor:
         window: int = 5,
         contact_threshold_N: float = 0.5,
         accel_age_steps: int | None = None,
+        body_mass_kg: float | None = None,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
@@ -198,7 +214,11 @@ class ForcePredictor:
         accel_age_steps: age of the acceleration signal given to :meth:`step` [cycles]
         (the encoder smoother's half-width); None: no signal, the difference of the
         measured tip velocity (half a cycle old) is used. Wrench, acceleration and tip
-        position are paired at the older of the two ages (:attr:`pairing_steps`)."""
+        position are paired at the older of the two ages (:attr:`pairing_steps`).
+        body_mass_kg: mass eq. (1) moves B with, M [kg] (the emulated body's: m + m_p
+        when eq. (1) supplies the payload's inertia, m with inertial compensation); with
+        M >= 2 m_p the stiffness is regressed on the measured force (:attr:`force_gain`);
+        None or lighter: on the contact-force estimate itself."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if sensor_delay_steps < 0 or window < 2 or (accel_age_steps or 0) < 0:
@@ -216,6 +236,10 @@ class ForcePredictor:
         self.pairing_steps = max(self.delay_steps, age)
         """Age of the instant the force, acceleration and tip position are paired at
         [cycles]."""
+        M = body_mass_kg
+        self.force_gain = M / (M - self.m_p) if M is not None and M >= 2.0 * self.m_p else None
+        r"""Contact stiffness per unit stiffness of the measured force, :math:`M/(M - m_p)`
+        (module docstring); None: the contact-force estimate is regressed."""
         self.eps_m2 = window * (window * window - 1) / 12.0 * (V_FLOOR_M_S * dt) ** 2
         self.k_N_m: tuple[float, ...] = (0.0, 0.0, 0.0)
         """Contact stiffness estimate of the last step, per translational axis [N/m]."""
@@ -225,27 +249,31 @@ class ForcePredictor:
         self._a: deque[tuple[float, float, float]] = deque(maxlen=self.pairing_steps - age + 1)
         self._p: deque[tuple[float, float, float]] = deque(maxlen=self.pairing_steps + 1)
         self._fc: deque[tuple[float, float, float]] = deque(maxlen=window)
+        self._fm: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._x: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._v_prev: tuple[float, float, float] | None = None
 
     def reset(self) -> None:
         """Forget the history (emulation starts; the first cycles pass the wrench through)."""
-        for d in (self._f, self._a, self._p, self._fc, self._x):
+        for d in (self._f, self._a, self._p, self._fc, self._fm, self._x):
             d.clear()
         self._v_prev = None
         self.k_N_m = (0.0, 0.0, 0.0)
 
     def _stiffness(self, axis: int) -> float:
-        """k = -cov(F_c, x) / var(x) over the window, >= 0 (a contact never pulls) [N/m]."""
-        n = len(self._fc)
-        fm = sum(f[axis] for f in self._fc) / n
+        """k = -g cov(F_m, x) / var(x) over the window (g = :attr:`force_gain`; without it
+        F_c for g F_m), >= 0 (a contact never pulls) [N/m]."""
+        gain = self.force_gain
+        series = self._fc if gain is None else self._fm
+        n = len(series)
+        fm = sum(f[axis] for f in series) / n
         xm = sum(x[axis] for x in self._x) / n
         sxx = sxf = 0.0
-        for f, x in zip(self._fc, self._x, strict=True):
+        for f, x in zip(series, self._x, strict=True):
             d = x[axis] - xm
             sxx += d * d
             sxf += d * (f[axis] - fm)
-        return max(-sxf / (sxx + self.eps_m2), 0.0)
+        return max(-sxf / (sxx + self.eps_m2), 0.0) * (1.0 if gain is None else gain)
 
     def _acceleration(
         self, v_tip_W: Sequence[float] | np.ndarray, a_tip_W: Sequence[float] | np.ndarray | None
@@ -287,6 +315,7 @@ class ForcePredictor:
         fo, ao, xo = self._f[0], self._a[0], self._p[0]  # all of the pairing instant
         fc = (fo[0] + mp * ao[0], fo[1] + mp * ao[1], fo[2] + mp * ao[2])
         self._fc.append(fc)
+        self._fm.append(fo)
         self._x.append(xo)
         if len(self._fc) < self.window:
             return np.array((*fc, *f[3:6]))

@@ -171,6 +171,7 @@ class AdmittanceInput:
                 int(round(cfg.sensor.delay_s / self.dt)),
                 dc.window_cycles,
                 accel_age_steps=smoother_half_width(int(round(cfg.sensor.delay_s / self.dt))),
+                body_mass_kg=emulated_body(cfg).mass_kg,
             )
             if dc.mode == "predictor"
             else None

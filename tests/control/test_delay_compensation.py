@@ -125,6 +125,69 @@ def test_predictor_removes_the_payload_inertia_of_the_sample_instant() -> None:
     assert abs(m_p * (acc(39 * dt - d * dt) - acc(39 * dt - h * dt))) > 1e-3
 
 
+def test_predictor_reads_the_stiffness_from_the_measured_force() -> None:
+    """On a spring with the payload accelerating as eq. (1) moves B (a = F_c / M), the
+    sensor reads F_c (M - m_p) / M; scaled by M / (M - m_p) its regression is the spring's
+    stiffness (up to the velocity floor), as the regression of F_c itself would be."""
+    k_wall, v, m_p, M, d = 3000.0, 0.1, 4.62, 14.62, 10
+    k_read = k_wall / (1.0 + (V_FLOOR_M_S / v) ** 2)
+    for body in (M, None):
+        pred = ForcePredictor(1e-3, m_p, d, accel_age_steps=d, body_mass_kg=body)
+        assert (pred.force_gain is None) == (body is None)
+        for k in range(60):
+            t = k * 1e-3
+            f_c = k_wall * max(v * (t - d * 1e-3), 0.0)  # the contact force of D ago
+            w = np.array([0.0, 0.0, f_c * (1.0 - m_p / M), 0.0, 0.0, 0.0])
+            a_old = (0.0, 0.0, k_wall * max(v * (t - d * 1e-3), 0.0) / M)  # a of D ago
+            x = (0.0, 0.0, -v * t)
+            pred.step(w, (0.0, 0.0, -v), x, x, a_old)
+        assert pred.k_N_m[2] == pytest.approx(k_read, rel=1e-9)
+    assert ForcePredictor(1e-3, m_p, 1, body_mass_kg=1.5 * m_p).force_gain is None
+
+
+def _crouch_correction_Ns(body_mass_kg: float | None) -> tuple[float, float]:
+    """(impulse the predictor's stiffness term adds over a crouch in free flight [N s], its
+    closed-form bound). B falls at 0.03 m/s; the sensor reads the limbs' reaction
+    -m_p c'' of a cubic crouch (the CoM 7 mm along z in 0.4 s, 0.5-1 N: above the contact
+    threshold) 1 cycle late; the acceleration is the encoder smoother's (h = 5) over B's
+    position with +-2 um of seeded quantization error (m_p a about 0.4 N rms, as measured on
+    the testbed). A twin with no contact (threshold inf) gives the output without the term.
+    Bound: a force that is no function of position is read as the stiffness
+    -g (dF/dt) / v at most, and the term moves it h cycles ahead, so the impulse is at most
+    g h dt R, R = 12 m_p dc / T^2 the reaction's total rise (g = M / (M - m_p))."""
+    from app.control.joint_estimator import JointAccelerationSmoother
+
+    dt, d, h, m_p, M, v = 1e-3, 1, 5, 4.62, 14.62, -0.03
+    dc, T = 0.007, 0.4
+    reaction = lambda t: -m_p * dc * (6.0 - 12.0 * t / T) / T**2 if 0.0 <= t < T else 0.0  # noqa: E731
+    preds = [
+        ForcePredictor(dt, m_p, d, accel_age_steps=h, body_mass_kg=body_mass_kg, **kw)
+        for kw in ({}, {"contact_threshold_N": float("inf")})
+    ]
+    smoother = JointAccelerationSmoother(dt, h, size=3)
+    rng = np.random.default_rng(3)
+    impulse = 0.0
+    for k in range(700):
+        t = k * dt - 0.1
+        x = np.array([0.0, 0.0, v * t])
+        a = smoother.update(x + rng.uniform(-2e-6, 2e-6, 3), t).copy()
+        w = np.array([0.0, 0.0, reaction(t - d * dt), 0.0, 0.0, 0.0])
+        out, bare = (p.step(w, (0.0, 0.0, v), x, x, a) for p in preds)
+        impulse += (out[2] - bare[2]) * dt
+    return impulse, M / (M - m_p) * h * dt * 12.0 * m_p * dc / T**2
+
+
+def test_limb_reaction_in_free_flight_is_not_read_as_a_stiffness() -> None:
+    """Limbs moving in free flight: the stiffness read from the measured force adds at most
+    the closed-form bound (measured 0.4 of it); read from F_c, whose acceleration carries the
+    encoders' noise, the clipped regression pushes against the motion far beyond it (the
+    soft_landing plan's touchdown was +99 ms late so: 47 mN s over its crouch)."""
+    impulse, bound = _crouch_correction_Ns(14.62)
+    assert 0.0 <= impulse <= bound
+    noisy, _ = _crouch_correction_Ns(None)
+    assert noisy > 2.0 * bound
+
+
 def test_predictor_ignores_noise_in_free_flight() -> None:
     """Below the contact threshold no stiffness is estimated: the wrench passes unchanged."""
     rng = np.random.default_rng(1)

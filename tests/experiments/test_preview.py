@@ -89,6 +89,38 @@ def test_soft_landing_is_a_go_in_both_worlds():
     assert {"testbed safety", "arm joint limits", "arm workspace", "F/T range"} <= names
 
 
+@pytest.mark.slow
+def test_crouch_in_free_flight_leaves_the_emulated_com_velocity():
+    """Zero gravity, no contact: a 0.4 s crouch (the soft landing's) must leave the emulated
+    body's CoM velocity where it was (momentum). The force predictor cannot tell the limbs'
+    reaction on the sensor from a contact; it may move it over its lead (h + t_a = 6.25 ms)
+    as if it were one, at most g (h + t_a) R / M with R = 12 m_p dc / T^2 the reaction's
+    rise (g = M / (M - m_p), dc the model's CoM shift: 1.55 mm/s). Measured: 0.40 mm/s;
+    3.49 mm/s while the stiffness was regressed on the acceleration-noisy contact force
+    (touchdown +99 ms late on soft_landing)."""
+    from app.experiments.preview import predict_emulation
+    from app.model.astro import payload_properties, posture_com_shift_B
+    from app.model.emulated import emulated_body
+
+    plan = plan_from_data(
+        {"name": "crouch", "asteroid": "zero", "horizon_s": 0.8,
+         "delay_compensation": "predictor",
+         "approach": {"velocity_m_s": [0.0, 0.0, -0.03], "clearance_m": 0.2},
+         "steps": [{"posture": "crouch", "duration_s": 0.4, "interpolation": "cubic"}]},
+        CFG,
+    )  # fmt: skip
+    cfg = plan_config(plan, CFG)
+    run = predict_emulation(plan, cfg)
+    assert run.fault is None and not run.in_contact.any()
+    m_p, M = payload_properties(cfg.robot).mass_kg, emulated_body(cfg).mass_kg
+    dc = posture_com_shift_B(cfg.robot, np.array(plan.steps[0].targets_rad))[2]
+    lead_s = 5 * cfg.loop.dt + 0.5 * cfg.loop.dt + 0.5 / cfg.sensor.rate_hz
+    bound = M / (M - m_p) * lead_s * 12.0 * m_p * abs(dc) / 0.4**2 / M
+    dv = run.vcom_W[-1] - run.vcom_W[0]
+    assert abs(dv[2]) <= bound, (dv, bound)
+    assert np.hypot(dv[0], dv[1]) <= bound
+
+
 def test_cli_preview_json_and_exit_4(capsys: pytest.CaptureFixture[str]):
     """`mgemu preview PLAN --json` prints verdict, checks and predicted metrics (no
     arrays); a no-go exits 4, a go 0."""
