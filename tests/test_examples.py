@@ -42,8 +42,8 @@ def test_01_landing_matches_the_reference() -> None:
 
 def test_02_sweep_prints_one_row_per_delay() -> None:
     """The sweep example prints a row per delay for each arm; every row is within issue
-    11's 2 % of the reference (measured: realistic arm -0.7 % / -0.0 %, ideal arm -0.4 % /
-    +0.1 % at 0 / 10 ms sensor delay; the former predictor left +4.0 % on the realistic arm).
+    11's 2 % of the reference (measured: realistic arm -0.9 % / -0.8 %, ideal arm -0.7 % /
+    -0.7 % at 0 / 10 ms sensor delay; the former predictor left +4.0 % on the realistic arm).
     """
     out = run("02_sweep.py", "--short")
     row = r"^\s+([\d.]+)\s+([\d.]+)\s+([\d.]+)\s+([+-][\d.]+)$"

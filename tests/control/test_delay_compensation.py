@@ -254,7 +254,7 @@ def test_astro_landing_restitution_within_2_percent_at_10_ms() -> None:
 def test_velocity_profile_restitution_within_2_percent_at_10_ms() -> None:
     """The stiff elastic pad too (the predictor's loop model serves both presets, nothing
     tuned per preset): at 10 ms sensor delay, realistic arm, e within 2 % of the reference
-    (measured +0.55 %; the former pairing +3.65 %)."""
+    (measured -0.83 %; the former pairing +3.65 %)."""
     assert abs(_restitution_error_pct(0.01, "predictor", preset="velocity_profile")) <= 2.0
 
 

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from app import config
+from app.control.delay_compensation import predictor_lead_s
+from app.control.joint_estimator import smoother_half_width
 from app.experiments.plans import plan_from_data
 from app.experiments.preview import plan_config, predict_emulation, predict_reference
 from app.model.astro import payload_properties, posture_com_shift_B
@@ -66,3 +68,32 @@ def test_emulated_base_follows_the_reference_through_the_crouch(runs):
     dz_ref = ref.p_B_W[:n, 2] - ref.p_B_W[0, 2]
     dz_emu = emu.p_B_W[:n, 2] - emu.p_B_W[0, 2]
     assert np.abs(dz_emu - dz_ref).max() < 1e-4
+
+
+@pytest.mark.slow
+def test_falling_crouch_with_the_predictor_leaves_the_emulated_com_velocity():
+    """Falling at 3 cm/s in zero gravity, no contact, the force predictor on: the crouch
+    must leave the emulated body's CoM velocity where it was. The predictor cannot tell the
+    limbs' reaction on the sensor from a contact; it may move it over its lead
+    (h + t_a = 6.25 ms) as if it were one, at most g (h + t_a) R / M with R = 12 m_p dc / T^2
+    the reaction's rise over the cubic (g = M / (M - m_p), dc the model's CoM shift):
+    1.55 mm/s. Measured: 0.40 mm/s; 3.49 mm/s while the stiffness was regressed on the
+    contact-force estimate, whose smoothed acceleration carries the encoders' noise
+    (soft_landing's touchdown +99 ms late)."""
+    plan = plan_from_data(
+        {**CROUCH, "horizon_s": 0.8, "delay_compensation": "predictor",
+         "approach": {"velocity_m_s": [0.0, 0.0, -0.03], "clearance_m": 0.2}},
+        CFG,
+    )  # fmt: skip
+    cfg = plan_config(plan, CFG)
+    run = predict_emulation(plan, cfg)
+    assert run.fault is None and not run.in_contact.any()
+    m_p, big_m = payload_properties(cfg.robot).mass_kg, emulated_body(cfg).mass_kg
+    dc = posture_com_shift_B(cfg.robot, np.array(plan.steps[0].targets_rad))[2]
+    h = smoother_half_width(round(cfg.sensor.delay_s / cfg.loop.dt))
+    lead_s = h * cfg.loop.dt + predictor_lead_s(cfg)  # the pairing's age + the lead ahead
+    rise_N = 12.0 * m_p * abs(dc) / plan.steps[0].duration_s ** 2
+    bound = big_m / (big_m - m_p) * lead_s * rise_N / big_m
+    dv = run.vcom_W[-1] - run.vcom_W[0]
+    assert abs(dv[2]) <= bound, (dv, bound)
+    assert np.hypot(dv[0], dv[1]) <= bound

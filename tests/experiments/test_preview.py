@@ -63,9 +63,10 @@ def test_departure_speed_is_the_momentum_the_push_gives():
 def test_soft_landing_is_a_go_in_both_worlds():
     """The soft landing on Eros passes every check in the reference world and on the
     simulated testbed; the testbed's touchdown is within 20 ms of the free-floating world's
-    and its base velocity after touchdown within 5 % (issue 13's aims: +3 ms and 3.5 %
-    measured; -27 ms and 5.7 % while the limbs sagged under 1 g and the launch handed its
-    tracking transient to eq. (1); 6.5 % with the `lead` delay compensation). A lab
+    and its base velocity after touchdown within 5 % (issue 13's aims: +10 ms and 2.5 %
+    measured; +99 ms while the predictor read the crouch's reaction with the encoders'
+    noise as a stiffness; -27 ms and 5.7 % while the limbs sagged under 1 g and the launch
+    handed its tracking transient to eq. (1); 6.5 % with the `lead` delay compensation). A lab
     execution is this emulation preview bit for bit (tests/experiments/test_execute.py)."""
     from app.analysis.plan_compare import Track, compare
 
@@ -87,38 +88,6 @@ def test_soft_landing_is_a_go_in_both_worlds():
     assert vat.relative_error < 0.05
     names = {c.name for c in r.checks if c.world == "emulation"}
     assert {"testbed safety", "arm joint limits", "arm workspace", "F/T range"} <= names
-
-
-@pytest.mark.slow
-def test_crouch_in_free_flight_leaves_the_emulated_com_velocity():
-    """Zero gravity, no contact: a 0.4 s crouch (the soft landing's) must leave the emulated
-    body's CoM velocity where it was (momentum). The force predictor cannot tell the limbs'
-    reaction on the sensor from a contact; it may move it over its lead (h + t_a = 6.25 ms)
-    as if it were one, at most g (h + t_a) R / M with R = 12 m_p dc / T^2 the reaction's
-    rise (g = M / (M - m_p), dc the model's CoM shift: 1.55 mm/s). Measured: 0.40 mm/s;
-    3.49 mm/s while the stiffness was regressed on the acceleration-noisy contact force
-    (touchdown +99 ms late on soft_landing)."""
-    from app.experiments.preview import predict_emulation
-    from app.model.astro import payload_properties, posture_com_shift_B
-    from app.model.emulated import emulated_body
-
-    plan = plan_from_data(
-        {"name": "crouch", "asteroid": "zero", "horizon_s": 0.8,
-         "delay_compensation": "predictor",
-         "approach": {"velocity_m_s": [0.0, 0.0, -0.03], "clearance_m": 0.2},
-         "steps": [{"posture": "crouch", "duration_s": 0.4, "interpolation": "cubic"}]},
-        CFG,
-    )  # fmt: skip
-    cfg = plan_config(plan, CFG)
-    run = predict_emulation(plan, cfg)
-    assert run.fault is None and not run.in_contact.any()
-    m_p, M = payload_properties(cfg.robot).mass_kg, emulated_body(cfg).mass_kg
-    dc = posture_com_shift_B(cfg.robot, np.array(plan.steps[0].targets_rad))[2]
-    lead_s = 5 * cfg.loop.dt + 0.5 * cfg.loop.dt + 0.5 / cfg.sensor.rate_hz
-    bound = M / (M - m_p) * lead_s * 12.0 * m_p * abs(dc) / 0.4**2 / M
-    dv = run.vcom_W[-1] - run.vcom_W[0]
-    assert abs(dv[2]) <= bound, (dv, bound)
-    assert np.hypot(dv[0], dv[1]) <= bound
 
 
 def test_cli_preview_json_and_exit_4(capsys: pytest.CaptureFixture[str]):
