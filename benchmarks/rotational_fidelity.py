@@ -5,19 +5,44 @@ energy restitution and the compression peak force of both worlds.
 Run: python benchmarks/rotational_fidelity.py [--set KEY=VALUE ...] [--processes N]
 (one full emulation per case; extra --set values apply to every case).
 
-What limits it (measured with this script and --set; spin error of the probe on 15 deg /
-ASTRO with 0.05 m/s lateral approach): the mount frame (R_F_B was Rx(pi) in the controller,
-Ry(pi) in the plant) changed nothing (diagonal virtual inertia, payload CoM on B's z axis);
-neither sensor delay and command latency 0 (+24 %), nor arm.ik.velocity_lead_s = 0 (ASTRO
-+25 %), nor a 60 Hz servo (ASTRO +22 %) remove it. Holding ASTRO's limb posture against 1 g
-(the limbs sagged 1.4 deg at the hip in the testbed, not in the reference; the servos'
-gravity compensation, robot.limbs.gravity_compensation, is now the default) took ASTRO from
-+21 % to +15 % (measured before it was), the rigid probe keeps +25 %. The contact itself
-differs: on the probe the emulated tip takes +7 % tangential and +10 % angular impulse
-about B for the same normal impulse (+2.6 %), the stick transient seeing the arm's real
-inertia and servo rather than the free body's; the rest of the excess grows with the
-virtual rotational inertia on the probe (m_rot = 5 kg m^2: +87 %) but shrinks on ASTRO (+6
-%): not yet explained.
+Measured (probe on 15 deg / ASTRO with 0.05 m/s lateral approach / symmetric ASTRO's
+pitch [rad/s]): -26.0 % / +2.4 % / -0.0019 against 0 with the presets' force predictor;
+-31.6 % / -0.5 % / -0.0098 with the predictor regressing on F_c (before the stiffness came
+from the measured force); +23.1 % / +11.3 % / -0.0035 in mode ``lead``.
+
+What limits it: the reference's spin is the small remainder of a large swing while the foot
+sticks (probe: +0.043 rad/s at 1.60 s, then -0.035 at lift-off; ASTRO alike), and the
+emulated stick is not a rigid constraint but a loop through the arm. Measured with
+--set, each factor alone on the probe:
+
+- the arm's servo (arm.servo.bandwidth_hz = 25, closed-loop natural frequency 63 rad/s
+  against the ~6 Hz swing): B's measured rotation rate misses the command by 0.0134 rad/s
+  rms over the contact (25 % of its 0.054 peak; the IK reproduces the command to 3e-4).
+  With ideal sensing and command path (arm.encoders.enabled=false, sensor.delay_s=0,
+  controller.command_latency_s=0, arm.servo.velocity_time_constant_s=0) and mode ``lead``
+  the spin converges with the servo's stiffness: 25 / 50 / 100 Hz give +22.7 / +5.2 /
+  -2.4 % (tracking error 0.0134 / 0.0041 / 0.0014 rad/s rms). Sensing and delays alone
+  are not it: ideal sensing at 25 Hz +22.7 % (lead), -23.9 % (predictor). ASTRO, same
+  settings: +6.0 / +5.7 / -9.0 %, pitch -0.0034 / -0.0021 / -0.0005 rad/s.
+- the predictor's tangential axes: it regresses each axis' force on B's position, and a
+  stuck foot's tangential force is no spring in B's position (the estimate jumps between 0
+  and 80 kN/m within the contact; the predicted tangential force overshoots the foot's by
+  up to 3.5 N): predicting the normal (z) axis only gives +20.0 % / +9.3 %. Regressing on
+  the contact point's position (B's rotation included, the wrench's line of action)
+  changed nothing (-26.1 %); a goodness-of-fit gate (r^2 >= 0.9) +27.9 % / +6.9 % but
+  the probe's energy restitution 0.877 against 0.834. With the predictor a stiffer servo
+  does not converge (ideal sensing, 100 Hz: -51 % / -17 %).
+- the spin is ill-conditioned in the loop's details, not the reference's: the reference
+  keeps -0.0352 rad/s at friction 0.8 and 1.0 (sticking), the emulation goes -39.8 / -47.0
+  %; IK gain 50 / 100 1/s -40.7 / +12.4 %; arm.ik.servo_feedforward -57.3 %; a 12.5 Hz
+  servo +87 %.
+
+So the 5 % aim needs a joint servo of about 50 Hz or more (the ideal loop's +5.2 % at 50
+Hz) and a delay compensation that leaves a stuck foot's tangential force alone without
+giving the delay back (neither the lead nor the predictor here); no controller change
+found brings the realistic 25 Hz arm within 5 % on all three cases. Ruled out earlier: the
+mount frame (R_F_B was Rx(pi) in the controller, Ry(pi) in the plant); the limbs' sag under
+1 g (robot.limbs.gravity_compensation, the default, took ASTRO from +21 % to +15 %).
 """
 
 from __future__ import annotations
