@@ -15,18 +15,24 @@ sticks (probe: +0.043 rad/s at 1.60 s, then -0.035 at lift-off; ASTRO alike), an
 emulated stick is not a rigid constraint but a loop through the arm. Measured with
 --set, each factor alone on the probe:
 
-- the arm's servo (arm.servo.bandwidth_hz = 25, closed-loop natural frequency 63 rad/s
-  against the ~6 Hz swing): B's measured rotation rate misses the command by 0.0134 rad/s
-  rms over the contact (25 % of its 0.054 peak; the IK reproduces the command to 3e-4).
-  With ideal sensing and command path (arm.encoders.enabled=false, sensor.delay_s=0,
+- the arm's servo (arm.servo.bandwidth_hz = 25, closed-loop natural frequency 63 rad/s):
+  over the 0.19 s contact B's measured rotation rate misses the command by 0.0136 rad/s rms
+  (24 % of its 0.057 peak; the IK reproduces the command to 3e-4). With ideal sensing and
+  command path (arm.encoders.enabled=false, sensor.delay_s=0,
   controller.command_latency_s=0, arm.servo.velocity_time_constant_s=0) and mode ``lead``
   the spin converges with the servo's stiffness: 25 / 50 / 100 Hz give +22.7 / +5.2 /
   -2.4 % (tracking error 0.0134 / 0.0041 / 0.0014 rad/s rms). Sensing and delays alone
   are not it: ideal sensing at 25 Hz +22.7 % (lead), -23.9 % (predictor). ASTRO, same
-  settings: +6.0 / +5.7 / -9.0 %, pitch -0.0034 / -0.0021 / -0.0005 rad/s.
+  settings: +6.0 / +5.7 / -9.0 %, pitch -0.0034 / -0.0021 / -0.0005 rad/s. It is the
+  servo's give under the contact load, not its command response: inverting the servo's
+  model (arm.ik.servo_feedforward) makes the tracking worse (0.0109 -> 0.0162 rad/s rms
+  against the virtual body, ideal sensing); feeding the servo's modelled give under the
+  measured wrench forward (a prototype, joint stiffness from the plant: the command plus
+  z with k_v z' + k_p z = -J^T w_B) turned the contact unstable (energy restitution 0.53
+  against 0.83, the run invalid).
 - the predictor's tangential axes: it regresses each axis' force on B's position, and a
   stuck foot's tangential force is no spring in B's position (the estimate jumps between 0
-  and 80 kN/m within the contact; the predicted tangential force overshoots the foot's by
+  and 40 kN/m within the contact; the predicted tangential force overshoots the foot's by
   up to 3.5 N): predicting the normal (z) axis only gives +20.0 % / +9.3 %. Regressing on
   the contact point's position (B's rotation included, the wrench's line of action)
   changed nothing (-26.1 %); a goodness-of-fit gate (r^2 >= 0.9) +27.9 % / +6.9 % but
