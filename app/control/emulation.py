@@ -18,7 +18,7 @@ link faults) zeroes the command when anything is wrong.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,8 +50,7 @@ _NO_WRENCH = np.full(6, np.nan)
 _NO_WRENCH.setflags(write=False)
 
 
-@dataclass(frozen=True, eq=False)
-class ControllerOutput:
+class ControllerOutput(NamedTuple):
     """What one cycle decided, with everything the telemetry record needs."""
 
     qd_cmd_rad_s: np.ndarray
@@ -62,6 +61,8 @@ class ControllerOutput:
     """Measured pose of B (the tracked tip) from forward kinematics."""
     T_W_F: SE3
     """Measured flange pose from forward kinematics."""
+    quat_W_B: np.ndarray
+    """(4,) orientation of B in W (w, x, y, z), w >= 0: ``T_W_B.quat()``, ready."""
     dx: np.ndarray
     """(6,) virtual displacement of eq. (1) [m, rad]."""
     v_W: np.ndarray
@@ -79,27 +80,37 @@ class ControllerOutput:
         return self.passivity.as_extra() if self.passivity is not None else {}
 
 
-def joint_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
+def joint_estimator_from_config(
+    cfg: Config, compiled: bool = False
+) -> JointAccelerationSmoother | None:
     """The arm's joint accelerations at the F/T sample's age, for the angular part of the
     inertial compensation with the force predictor (None otherwise): a window of half-width
-    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay."""
+    :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay.
+    compiled: the smoother's compiled update."""
     if cfg.controller.delay_compensation.mode != "predictor" or not (
         cfg.controller.compensation.inertial
     ):
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
-    return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps))
+    return JointAccelerationSmoother(
+        cfg.loop.dt, smoother_half_width(delay_steps), compiled=compiled
+    )
 
 
-def tip_estimator_from_config(cfg: Config) -> JointAccelerationSmoother | None:
+def tip_estimator_from_config(
+    cfg: Config, compiled: bool = False
+) -> JointAccelerationSmoother | None:
     """B's acceleration in W at the F/T sample's age for the force predictor (None in other
     modes): the same smoother over B's measured position, so the acceleration is the
     position's own second derivative (J qdd alone misses J' qd, ~v^2 / 0.5 m: 0.03 m/s^2 at
-    0.13 m/s, a steady 0.15 N on the payload's inertial force)."""
+    0.13 m/s, a steady 0.15 N on the payload's inertial force). compiled: as
+    :func:`joint_estimator_from_config`."""
     if cfg.controller.delay_compensation.mode != "predictor":
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
-    return JointAccelerationSmoother(cfg.loop.dt, smoother_half_width(delay_steps), size=3)
+    return JointAccelerationSmoother(
+        cfg.loop.dt, smoother_half_width(delay_steps), size=3, compiled=compiled
+    )
 
 
 class EmulationController:
@@ -115,7 +126,7 @@ class EmulationController:
         self.dt = cfg.loop.dt
         self.kin = PA10Kinematics.from_config(cfg.arm)
         self.mount = mount_from_config(cfg)
-        self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg))
+        self.safety = safety or SafetySupervisor(SafetyLimits.from_config(cfg), compiled)
         self.payload = self.payload_model(cfg)
         self._com_rest_S = self.payload.com_S.copy()
         self._posture: np.ndarray | None = None
@@ -132,14 +143,14 @@ class EmulationController:
             rotation=cfg.controller.rotation,
             compiled=compiled,
         )
-        inputs = AdmittanceInput(cfg, self.payload, params.m)
+        inputs = AdmittanceInput(cfg, self.payload, params.m, compiled)
         bound = checked_mass_bound(cfg, self.payload.mass_kg)
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
-        self.estimator = joint_estimator_from_config(cfg)
+        self.estimator = joint_estimator_from_config(cfg, compiled)
         """Joint accelerations at the F/T sample's age (predictor with inertial compensation;
         None otherwise)."""
-        self.tip_estimator = tip_estimator_from_config(cfg)
+        self.tip_estimator = tip_estimator_from_config(cfg, compiled)
         """B's acceleration in W at the F/T sample's age for the force predictor."""
         self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None
         self._last_seq = -1
@@ -295,13 +306,13 @@ class EmulationController:
     def _measurement(
         self,
         arm: ArmState,
-        frames: ArmFrames,
+        frames: ArmFrames | None,
         poses: MountPoses,
         qdd: np.ndarray | None,
         J_B_W: np.ndarray | None = None,
     ) -> ArmMeasurement:
         """The arm's measurement for the virtual stage (B's smoothed acceleration added;
-        J_B_W: B's Jacobian when the compiled front end computed it)."""
+        frames None: J_B_W, B's Jacobian, computed by the compiled front end)."""
         est = self.tip_estimator
         a_tip = est.update(poses.T_W_B.p, arm.t_s) if est is not None else None
         return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
@@ -319,23 +330,24 @@ class EmulationController:
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
-            frames, poses, w_B = front.frames, front.poses, front.wrench_B_W
-            virtual = self.virtual.step(
-                w_B, self._measurement(arm, frames, poses, qdd, front.J_B_W)
-            )
+            poses, w_B = front.poses, front.wrench_B_W
+            virtual = self.virtual.step(w_B, self._measurement(arm, None, poses, qdd, front.J_B_W))
             tracking = stages.track(arm.q_rad, front, virtual)
+            quat_W_B = front.quat_W_B
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
             virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd))
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
+            quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
             wrench_comp_B_W=w_B,
             T_W_B=poses.T_W_B,
             T_W_F=poses.T_W_F,
+            quat_W_B=quat_W_B,
             dx=virtual.dx,
             v_W=virtual.twist_W,
             twist_cmd_W=tracking.twist_cmd_W,

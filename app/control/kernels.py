@@ -2,13 +2,19 @@ r"""The control cycle's compiled stages (numba): the same maths as the reference
 
 Every stage of one cycle that the reference Python code (:mod:`app.model.pa10`,
 :mod:`app.control.wrench`, :mod:`app.control.admittance`, :mod:`app.control.tracking`,
-:mod:`app.control.ik`) does with small numpy temporaries and Python floats runs here as
-one compiled function on fixed-size float64 arrays, writing into arrays the caller owns:
+:mod:`app.control.ik`, :mod:`app.control.joint_estimator`,
+:mod:`app.control.delay_compensation`, :mod:`app.control.safety`) does with small numpy
+temporaries and Python floats runs here as one compiled function on fixed-size float64
+arrays, writing into arrays the caller owns:
 
+0. :func:`smoother_update`: the joint accelerations at the F/T sample's age;
 1. :func:`front_end`: forward kinematics (the DH chain), the mount's sensor and base
-   poses, the compensated contact wrench at B and the Jacobian of B;
-2. :func:`admittance_step`: eq. (1)'s linear step and the orientation update;
-3. :func:`track_ik`: the tracking twist and the differential IK with its limits.
+   poses, the compensated contact wrench at B, the Jacobian of B and B's quaternion;
+2. :func:`passivity_step`: the passivity observer and controller (the force predictor
+   stays Python); :func:`admittance_step`: eq. (1)'s linear step and the orientation
+   update;
+3. :func:`track_ik`: the tracking twist and the differential IK with its limits;
+4. :func:`limits_hold`: the safety supervisor's array checks (its messages stay Python).
 
 The stages are pure functions of their arguments (no globals, no I/O), compiled once and
 cached on disk (``cache=True``: the first start of a new version compiles, later ones
@@ -36,6 +42,8 @@ N_JOINTS = 7
 
 FRONT_ROWS = 0
 """front_end output: frames 0..7 as [R | p] rows (8, 12) ..."""
+FRONT_F = 84
+"""... (the flange pose [R | p], frame 7, the last of them) ..."""
 FRONT_S = 96
 """... the sensor pose [R | p] (12) ..."""
 FRONT_B = 108
@@ -43,8 +51,10 @@ FRONT_B = 108
 FRONT_WRENCH = 120
 """... the compensated contact wrench at B in W (6) ..."""
 FRONT_J = 126
-"""... and the Jacobian of B (6, 7)."""
-FRONT_SIZE = 168
+"""... the Jacobian of B (6, 7) ..."""
+FRONT_QUAT_B = 168
+"""... and the orientation of B as a unit quaternion (w, x, y, z), w >= 0 (4)."""
+FRONT_SIZE = 172
 
 GEOM_SIZE = 4 * N_JOINTS + 1 + 12 + 12
 """Geometry parameters: (cos alpha, sin alpha, a, d) per joint, base height, T_F_S, T_F_B."""
@@ -100,7 +110,7 @@ class FrontLayout(NamedTuple):
             block[FRONT_S:FRONT_B].reshape(3, 4),
             block[FRONT_B:FRONT_WRENCH].reshape(3, 4),
             block[FRONT_WRENCH:FRONT_J],
-            block[FRONT_J:FRONT_SIZE].reshape(6, N_JOINTS),
+            block[FRONT_J:FRONT_QUAT_B].reshape(6, N_JOINTS),
         )
 
 
@@ -184,6 +194,79 @@ def _quat_to_matrix(q: np.ndarray, R: np.ndarray) -> None:  # pragma: no cover
     R[2, 0], R[2, 1], R[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
 
 
+# ---------------------------------------------------------------------- stage 0
+
+SMOOTH_HEAD = 0
+"""Smoother state (SMOOTH_STATE,): the ring's next slot, ..."""
+SMOOTH_COUNT = 1
+"""... the samples in it, ..."""
+SMOOTH_T_FIRST = 2
+"""... and the time of the first sample since the reset [s]."""
+SMOOTH_STATE = 3
+
+
+@njit(cache=True, error_model="numpy")
+def smoother_update(
+    q_ring: np.ndarray,
+    t_ring: np.ndarray,
+    state: np.ndarray,
+    q: np.ndarray,
+    t_s: float,
+    span_s: float,
+    tol_s: float,
+    qdd: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """JointAccelerationSmoother.update: the sample q (size,) at t_s [s] enters the ring
+    (q_ring (n, size), t_ring (n,), state (SMOOTH_STATE,)) unless its time stamp repeats
+    the last one; once the window is covered qdd (size,) becomes 2 c2 of the least-squares
+    quadratic over the samples inside it (in place; unchanged otherwise)."""
+    n, size = q_ring.shape
+    head, count = int(state[SMOOTH_HEAD]), int(state[SMOOTH_COUNT])
+    if count > 0:
+        if abs(t_s - t_ring[(head - 1) % n]) < tol_s:
+            return
+    else:
+        state[SMOOTH_T_FIRST] = t_s
+    for i in range(size):
+        q_ring[head, i] = q[i]
+    t_ring[head] = t_s
+    count = min(count + 1, n)
+    state[SMOOTH_HEAD] = (head + 1) % n
+    state[SMOOTH_COUNT] = count
+    if t_s - state[SMOOTH_T_FIRST] < span_s - tol_s:
+        return
+    lo = t_s - span_s - tol_s  # the window; the ring is filled from slot 0
+    m0 = 0.0
+    t_sum = 0.0
+    for j in range(count):
+        if t_ring[j] >= lo:
+            m0 += 1.0
+            t_sum += t_ring[j]
+    if m0 < 3.0:
+        return
+    t_mean = t_sum / m0
+    m1 = m2 = m3 = m4 = 0.0
+    for j in range(count):
+        if t_ring[j] >= lo:
+            x = t_ring[j] - t_mean
+            x2 = x * x
+            m1 += x
+            m2 += x2
+            m3 += x * x2
+            m4 += x2 * x2
+    c0, c1, c2 = m1 * m3 - m2 * m2, m1 * m2 - m0 * m3, m0 * m2 - m1 * m1
+    det = m2 * c0 + m3 * c1 + m4 * c2
+    r0, r1, r2 = c0 / det, c1 / det, c2 / det
+    for i in range(size):
+        qdd[i] = 0.0
+    for j in range(count):
+        if t_ring[j] >= lo:
+            x = t_ring[j] - t_mean
+            c = 2.0 * (x * (r1 + r2 * x) + r0)  # acceleration = 2 c2
+            for i in range(size):
+                qdd[i] += c * q_ring[j, i]
+
+
 # ---------------------------------------------------------------------- stage 1
 
 
@@ -200,12 +283,13 @@ def _compose(A: np.ndarray, Bm: np.ndarray, out: np.ndarray) -> None:  # pragma:
 def front_end(
     q: np.ndarray, raw_S: np.ndarray, geom: np.ndarray, payload: np.ndarray, out: np.ndarray
 ) -> None:  # pragma: no cover - compiled
-    r"""Stage 1 into ``out`` (FRONT_SIZE,): FK chain, mount poses, wrench at B, J of B.
+    r"""Stage 1 into ``out`` (FRONT_SIZE,): FK chain, mount poses, wrench at B, J of B,
+    B's quaternion.
 
     q: (7,) joint angles [rad]. raw_S: (6,) raw sensor wrench [N, N m] (NaN stays NaN).
     geom: (GEOM_SIZE,) DH constants, base height, T_F_S, T_F_B. payload: (PAYLOAD_SIZE,).
     Same operations in the same order as PA10Kinematics.chain, Mount.poses,
-    contact_wrench_B_W and PA10Kinematics.jacobian_from_chain.
+    contact_wrench_B_W, PA10Kinematics.jacobian_from_chain and SE3.quat.
     """
     rows = out[FRONT_ROWS:FRONT_S].reshape(8, 3, 4)
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
@@ -252,7 +336,7 @@ def front_end(
     wr[4] += cy
     wr[5] += cz
     # Jacobian of B: J_i = [z_{i-1} x (p_B - o_{i-1}); z_{i-1}].
-    J = out[FRONT_J:FRONT_SIZE].reshape(6, N_JOINTS)
+    J = out[FRONT_J:FRONT_QUAT_B].reshape(6, N_JOINTS)
     tx, ty, tz = B[0, 3], B[1, 3], B[2, 3]
     for i in range(N_JOINTS):
         f = rows[i]
@@ -262,9 +346,18 @@ def front_end(
         J[1, i] = zz * rx - zx * rz
         J[2, i] = zx * ry - zy * rx
         J[3, i], J[4, i], J[5, i] = zx, zy, zz
+    _matrix_to_quat(B[:, :3], out[FRONT_QUAT_B:FRONT_SIZE])
 
 
 # ---------------------------------------------------------------------- stage 2
+
+
+ADM_DX = 0
+ADM_V = 6
+ADM_ACCEL = 12
+ADM_P = 18
+"""admittance_step output: dx (6), v (6), the acceleration over the step (6), p_W (3)."""
+ADM_SIZE = 21
 
 
 @njit(cache=True, error_model="numpy")
@@ -275,12 +368,15 @@ def admittance_step(
     quat0_inv: np.ndarray,
     rotation: bool,
     mK: np.ndarray,
+    p0: np.ndarray,
+    dt: float,
     out: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    """Eq. (1)'s step: out (12,) = M (12, 18) u (18,) = [dx_n, v_n]; with rotation the
+    """Eq. (1)'s step: out[:12] = M (12, 18) u (18,) = [dx_n, v_n]; with rotation the
     orientation quat (4,) advances in place and out[3:6] becomes log(quat quat0^-1); u's
-    state part becomes out (AdmittanceController.step). Returns the energy of the new
-    state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K)."""
+    state part becomes out[:12], then out[12:18] = (v_n - v_{n-1}) / dt and out[18:21] =
+    p0 + dx_n[:3] (AdmittanceController.step; out (ADM_SIZE,)). Returns the energy of the
+    new state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K)."""
     for i in range(12):
         acc = 0.0
         for j in range(18):
@@ -295,7 +391,11 @@ def admittance_step(
         quat[:] = tmp
         _quat_mul(quat, quat0_inv, tmp)
         _quat_log(tmp, out, 3)
-    u[:12] = out
+    for i in range(6):
+        out[ADM_ACCEL + i] = (out[ADM_V + i] - u[ADM_V + i]) / dt
+    for i in range(3):
+        out[ADM_P + i] = p0[i] + out[i]
+    u[:12] = out[:12]
     ev = 0.0
     ex = 0.0
     for i in range(6):
@@ -433,7 +533,7 @@ def track_ik(
     margin, qd_peak, dt = p[s0 + 4], p[s0 + 5], p[s0 + 6]
     k_track, lead, ns_gain = p[s0 + 7], p[s0 + 8], p[s0 + 9]
     B = front[FRONT_B:FRONT_WRENCH].reshape(3, 4)
-    J = front[FRONT_J:FRONT_SIZE].reshape(6, n)
+    J = front[FRONT_J:FRONT_QUAT_B].reshape(6, n)
     F = front[FRONT_ROWS:FRONT_S].reshape(8, 3, 4)[7]
     twist = out[TRACK_TWIST:TRACK_QD]
     qd = out[TRACK_QD:TRACK_INFO]
@@ -549,6 +649,118 @@ def track_ik(
     info[5] = removed
 
 
+# ---------------------------------------------------------------------- passivity
+
+PC_E_PORT = 0
+"""passivity_step state (PC_STATE,): the port energy [J], ..."""
+PC_POWER = 1
+"""... the port power of the last update [W], ..."""
+PC_E_MODEL0 = 2
+"""... the model's energy when observing started [J], ..."""
+PC_HEAD = 3
+PC_COUNT = 4
+"""... the twist ring's next slot and its count, ..."""
+PC_BETA = 5
+PC_DISSIPATED = 6
+"""... and the damper's rate [1/s] and the energy it removed [J]."""
+PC_STATE = 7
+
+
+@njit(cache=True, error_model="numpy")
+def passivity_step(
+    wrench_W: np.ndarray,
+    twist_W: np.ndarray,
+    ring: np.ndarray,
+    state: np.ndarray,
+    m: np.ndarray,
+    dt: float,
+    threshold_J: float,
+    max_beta_dt: float,
+    model_energy_J: float,
+    out: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """PassivityController.step: the observer's update with the twist of ring.shape[0] - 1
+    cycles ago (ring (d + 1, 6), state (PC_STATE,)), then the damper; True when it acts
+    (out (6,) is then the damped wrench), False when the wrench passes unchanged."""
+    n = ring.shape[0]
+    head, count = int(state[PC_HEAD]), int(state[PC_COUNT])
+    for i in range(6):
+        ring[head, i] = twist_W[i]
+    head = (head + 1) % n
+    count = min(count + 1, n)
+    state[PC_HEAD], state[PC_COUNT] = head, count
+    old = (head - count) % n  # the oldest twist kept
+    p = wrench_W[0] * ring[old, 0]
+    for i in range(1, 6):
+        p += wrench_W[i] * ring[old, i]
+    state[PC_E_PORT] += 0.5 * (p + state[PC_POWER]) * dt
+    state[PC_POWER] = p
+    state[PC_BETA] = 0.0
+    surplus = ((model_energy_J - state[PC_E_MODEL0]) - state[PC_E_PORT]) - threshold_J
+    if surplus <= 0.0:
+        return False
+    two_ke = 0.0
+    for i in range(6):
+        two_ke += m[i] * twist_W[i] * twist_W[i]
+    if two_ke <= 0.0 or not math.isfinite(two_ke):
+        return False
+    beta = min(surplus / (two_ke * dt), max_beta_dt / dt)
+    state[PC_BETA] = beta
+    state[PC_DISSIPATED] += beta * two_ke * dt
+    for i in range(6):
+        out[i] = wrench_W[i] - beta * m[i] * twist_W[i]
+    return True
+
+
+# ---------------------------------------------------------------------- safety
+
+SAFETY_WRENCH = 0
+SAFETY_JOINTS = 6
+SAFETY_WS_MIN = 13
+SAFETY_WS_MAX = 16
+SAFETY_TIP_SPEED = 19
+SAFETY_QD = 20
+"""limits_hold parameters: |wrench_S| limits (6), joint stops (7), workspace box min (3)
+and max (3), tip speed, joint velocity limits with their tolerance (7)."""
+SAFETY_SIZE = 27
+
+
+@njit(cache=True, error_model="numpy")
+def limits_hold(
+    wrench_S: np.ndarray,
+    q: np.ndarray,
+    p_flange_W: np.ndarray,
+    tip_speed_m_s: float,
+    qd_cmd: np.ndarray,
+    lim: np.ndarray,
+) -> bool:  # pragma: no cover - compiled
+    """True when the array checks of app.control.safety.violation all hold (the wrench,
+    joint, workspace, tip speed and joint velocity limits; a NaN or a wrong length
+    fails): the reference then has no message of them to give."""
+    if wrench_S.shape[0] != 6 or q.shape[0] != N_JOINTS:
+        return False
+    if p_flange_W.shape[0] != 3 or qd_cmd.shape[0] != N_JOINTS:
+        return False
+    for i in range(6):
+        m = lim[SAFETY_WRENCH + i]
+        if not -m <= wrench_S[i] <= m:
+            return False
+    for i in range(N_JOINTS):
+        m = lim[SAFETY_JOINTS + i]
+        if not -m <= q[i] <= m:
+            return False
+    for i in range(3):
+        if not lim[SAFETY_WS_MIN + i] <= p_flange_W[i] <= lim[SAFETY_WS_MAX + i]:
+            return False
+    if not tip_speed_m_s <= lim[SAFETY_TIP_SPEED]:
+        return False
+    for i in range(N_JOINTS):
+        m = lim[SAFETY_QD + i]
+        if not -m <= qd_cmd[i] <= m:
+            return False
+    return True
+
+
 _loaded = False
 
 
@@ -559,15 +771,22 @@ def load() -> None:
     if _loaded:
         return
     q, raw = np.zeros(N_JOINTS), np.zeros(6)
+    smoother_update(np.zeros((3, N_JOINTS)), np.zeros(3), np.zeros(SMOOTH_STATE), q, 0.0, 1.0,
+                    0.1, np.zeros(N_JOINTS))  # fmt: skip
     geom, payload = np.zeros(GEOM_SIZE), np.zeros(PAYLOAD_SIZE)
     front = np.zeros(FRONT_SIZE)
     front_end(q, raw, geom, payload, front)
     quat = np.array([1.0, 0.0, 0.0, 0.0])
     admittance_step(np.zeros((12, 18)), np.zeros(18), quat, quat.copy(), True, np.zeros(12),
-                    np.zeros(12))  # fmt: skip
+                    np.zeros(3), 1e-3, np.zeros(ADM_SIZE))  # fmt: skip
     virt = np.zeros(VIRT_SIZE)
     virt[3] = 1.0
     params = np.zeros(IK_SIZE)
     params[IK_VEC * N_JOINTS + 6] = 1e-3  # dt
     track_ik(q, front, virt, params, np.zeros(TRACK_SIZE))
+    passivity_step(raw, raw, np.zeros((2, 6)), np.zeros(PC_STATE), raw, 1e-3, 0.0, 0.5, 0.0,
+                   np.zeros(6))  # fmt: skip
+    lim = np.zeros(SAFETY_SIZE)
+    for p_F in (np.zeros(3), front[FRONT_F:FRONT_S].reshape(3, 4)[:, 3]):  # both layouts
+        limits_hold(raw, q, p_F, 0.0, q, lim)
     _loaded = True

@@ -49,7 +49,7 @@ that sag by default (:mod:`app.sim.limb_gravity`, ``robot.limbs.gravity_compensa
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -84,8 +84,8 @@ RAMP_REDISCRETIZE_CYCLES = 10
 class ArmMeasurement(NamedTuple):
     """What the arm's joints say this cycle, through forward kinematics."""
 
-    frames: ArmFrames
-    """Frames 0..7 of the arm in W."""
+    frames: ArmFrames | None
+    """Frames 0..7 of the arm in W (None: J_B_W is given)."""
     poses: MountPoses
     """Flange, sensor and base poses in W."""
     qd_rad_s: np.ndarray
@@ -106,11 +106,11 @@ class ArmMeasurement(NamedTuple):
         ``frames`` (stage 2 calls it once per cycle)."""
         if self.J_B_W is not None:
             return self.J_B_W
+        assert self.frames is not None, "ArmMeasurement needs frames or J_B_W"
         return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.T_W_B.p)
 
 
-@dataclass(frozen=True)
-class PassivityReading:
+class PassivityReading(NamedTuple):
     """The passivity observer after a step of emulation."""
 
     net_J: float
@@ -129,8 +129,7 @@ class PassivityReading:
         }
 
 
-@dataclass(frozen=True, eq=False)
-class VirtualStep:
+class VirtualStep(NamedTuple):
     """The virtual body after one cycle (the arrays are fresh: safe to keep)."""
 
     p_W: np.ndarray
@@ -150,9 +149,12 @@ class VirtualStep:
 class AdmittanceInput:
     """The total input wrench q of eq. (1) from the compensated contact wrench at B."""
 
-    def __init__(self, cfg: Config, payload: PayloadModel, m: np.ndarray) -> None:
+    def __init__(
+        self, cfg: Config, payload: PayloadModel, m: np.ndarray, compiled: bool = False
+    ) -> None:
         """payload: mass and CoM below the sensor (inertial term, predictor).
-        m: (6,) virtual mass/inertia of eq. (1) (the passivity controller's damper)."""
+        m: (6,) virtual mass/inertia of eq. (1) (the passivity controller's damper).
+        compiled: the passivity controller's compiled step."""
         self.dt = cfg.loop.dt
         dc = cfg.controller.delay_compensation
         delay_s = (
@@ -162,7 +164,9 @@ class AdmittanceInput:
         )
         self.delay_steps = int(round(delay_s / self.dt))
         self.compensate_delay = dc.mode == "passivity"
-        self.pc = PassivityController(self.dt, m, self.delay_steps, dc.threshold_J)
+        self.pc = PassivityController(
+            self.dt, m, self.delay_steps, dc.threshold_J, compiled=compiled
+        )
         """Passivity observer (always) and controller (when compensate_delay)."""
         self.predictor = (
             ForcePredictor(
@@ -229,7 +233,6 @@ class AdmittanceInput:
         reading = PassivityReading(
             self.pc.observer.net(model_energy_J), model_energy_J, self.pc.beta_1_s
         )
-        q_in = (w_pc if self.compensate_delay else wrench_B_W) + self.external_W
         p_W_B = arm.poses.T_W_B.p
         # One Jacobian of B serves the predictor and the inertial term (v = J qd, a = J qdd).
         J = arm.jacobian_B() if self.predictor is not None or self.inertial is not None else None
@@ -240,7 +243,10 @@ class AdmittanceInput:
             if a_tip is None and arm.qdd_rad_s2 is not None:  # J qdd: J' qd is left out
                 a_tip = J[:3] @ arm.qdd_rad_s2
             target = virtual.p_W + self.predict_ahead_s * virtual.twist_W[:3]
-            q_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, target, a_tip) + self.external_W
+            w_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, target, a_tip)
+        else:
+            w_in = w_pc if self.compensate_delay else wrench_B_W
+        q_in = w_in + self.external_W
         if self.inertial is not None:
             assert J is not None
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
@@ -353,16 +359,14 @@ class VirtualBody:
             v = s.twist_W
             quat = rot.quat_mul(rot.quat_exp(v[3:] * self.dt), s.quat_W)
             self._state = VirtualStep(s.p_W + v[:3] * self.dt, quat, v, s.dx, np.zeros(6), None)
-        elif self.mode == "emulate" and bool(np.all(np.isfinite(wrench_B_W))):
+        elif self.mode == "emulate" and all(map(math.isfinite, wrench_B_W.tolist())):
             self._advance_ramp()
             adm = self.admittance
-            v_before = adm.state.v_W
             q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm)
             if self.inputs.own_inertia_kg > 0.0:
                 q_in = adm.with_own_inertia(q_in, self.inputs.own_inertia_kg)
             st = adm.step(q_in)
-            accel = (st.v_W - v_before) / self.dt
-            self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, accel, reading)
+            self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, st.accel_W, reading)
         else:  # holding, or no usable wrench: stay, nothing accelerates
             self._state = VirtualStep(s.p_W, s.quat_W, s.twist_W, s.dx, np.zeros(6), None)
         return self._state

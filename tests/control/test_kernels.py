@@ -9,10 +9,14 @@ from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from app import config
+from app.control import kernels
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.compiled_cycle import CompiledStages
+from app.control.delay_compensation import PassivityController
 from app.control.emulation import EmulationController
 from app.control.ik import IKResult
+from app.control.joint_estimator import JointAccelerationSmoother
+from app.control.safety import QD_TOLERANCE, SafetyInputs, SafetyLimits, violation
 from app.control.virtual_body import VirtualStep
 from app.control.wrench import PayloadModel, contact_wrench_B_W
 from app.maths.rotations import quat_normalize
@@ -63,7 +67,8 @@ def test_front_end_matches_fk_mount_wrench_and_jacobian(ctl, seed):
         _close(getattr(got.poses, name).p, getattr(poses, name).p)
     _close(got.wrench_B_W, contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, payload))
     J = ctl.kin.jacobian_from_chain(frames, poses.T_W_B.p)
-    _close(got.block[-42:].reshape(6, 7), J)
+    _close(got.J_B_W, J)
+    _close(got.quat_W_B, poses.T_W_B.quat())
 
 
 def test_front_end_keeps_nan():
@@ -111,7 +116,7 @@ def test_admittance_step_matches_reference(seed, mkc, rotation, exact):
         states.append((ref.step(q), fast.step(q)))
         assert fast.energy() == pytest.approx(ref.energy(), rel=1e-12, abs=1e-12)
     for r, f in states:  # earlier states are snapshots: later steps did not change them
-        for name in ("p_W", "quat_W", "v_W", "dx"):
+        for name in ("p_W", "quat_W", "v_W", "dx", "accel_W"):
             _close(getattr(f, name), getattr(r, name))
         assert f.t_steps == r.t_steps
 
@@ -257,7 +262,7 @@ def test_whole_controller_matches_reference(seed, mode, feedforward, inertial):
             c.update(arm, WrenchSample(i * 1e-3, raw, i), DriverHealth(), i * 1e-3) for c in pair
         ]
         a, b = outs
-        for name in ("qd_cmd_rad_s", "wrench_comp_B_W", "dx", "v_W", "twist_cmd_W"):
+        for name in ("qd_cmd_rad_s", "wrench_comp_B_W", "dx", "v_W", "twist_cmd_W", "quat_W_B"):
             _close(getattr(a, name), getattr(b, name))
         _close(a.T_W_B.R, b.T_W_B.R)
         _close(a.T_W_B.p, b.T_W_B.p)
@@ -265,3 +270,141 @@ def test_whole_controller_matches_reference(seed, mode, feedforward, inertial):
         assert a.extra.keys() == b.extra.keys()
         for k in a.extra:
             assert a.extra[k] == pytest.approx(b.extra[k], rel=1e-10, abs=1e-12)
+
+
+@SETTINGS
+@given(
+    seed=seeds,
+    half_width=st.integers(1, 12),
+    size=st.sampled_from([1, 3, 7]),
+    repeat_every=st.integers(0, 4),
+    drop=st.floats(0.0, 0.3),
+)
+def test_smoother_update_matches_reference(seed, half_width, size, repeat_every, drop):
+    """The joint-acceleration smoother compiled follows the reference sample for sample:
+    the same accelerations to 1e-12 of their scale (sum_j |w_j q_j|) over a random
+    sequence of angles with repeated time stamps, missing samples, jittered times and a
+    reset, for any half-width and sample size."""
+    dt = 1e-3
+    ref, fast = (JointAccelerationSmoother(dt, half_width, size, compiled=c) for c in (False, True))
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-2.0, 2.0, size)
+    t = 0.0
+    scale = np.sum(np.abs(ref.weights)) * 3.0  # |q| stays below ~3 rad
+    for k in range(6 * half_width + 20):
+        if k == 4 * half_width + 5:
+            ref.reset()
+            fast.reset()
+        if not (repeat_every and k % repeat_every == 0):  # else the same state again
+            t += dt * (1 + int(rng.random() < drop)) + rng.normal(0, 0.02 * dt)
+            q = q + rng.normal(0, 1e-3, size)
+        a, b = ref.update(q, t), fast.update(q, t)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_array_equal(fast._state, ref._state)
+
+
+def _near(draw, limit, bad):
+    """A value about a symmetric limit: inside or at it; bad: beyond it or NaN."""
+    sign = draw(st.sampled_from([-1.0, 1.0]))
+    if bad:
+        return draw(st.sampled_from([math.nan, sign * limit * 1.0001, sign * limit * 3.0]))
+    return sign * limit * draw(st.sampled_from([0.0, 0.5, 0.999, 1.0]))
+
+
+@st.composite
+def safety_inputs(draw):
+    """SafetyInputs at the astro_landing limits: every value inside or at its limit but
+    for at most one (beyond it, NaN, or an array of the wrong length), the scalar checks
+    (age, losses, status, acknowledgement) passing or failing."""
+    lim = SafetyLimits.from_config(CFG)
+    bad = draw(st.sampled_from([None, "wrench", "q", "p", "tip", "qd", "length"]))
+    where = draw(st.integers(0, 6))
+
+    def values(name, limits):
+        return [_near(draw, m, bad == name and i == min(where, len(limits) - 1))
+                for i, m in enumerate(limits)]  # fmt: skip
+
+    wrench = values("wrench", lim.wrench_limit_S)
+    q = values("q", lim.joint_stop_rad)
+    qd = values("qd", [m * (1.0 + QD_TOLERANCE) for m in lim.qd_limits_rad_s])
+    lo, hi = lim.workspace_min_W, lim.workspace_max_W
+    p = [draw(st.sampled_from([lo[i], hi[i], 0.5 * (lo[i] + hi[i])])) for i in range(3)]
+    if bad == "p":
+        p[where % 3] = draw(st.sampled_from([lo[where % 3] - 0.01, hi[where % 3] + 0.01, math.nan]))
+    if bad == "length":
+        q = q[:6]
+    scalar_fails = draw(st.integers(0, 3)) == 0
+    return lim, SafetyInputs(
+        wrench_S=np.array(wrench),
+        sample_age_cycles=lim.stale_cycles if scalar_fails else draw(st.sampled_from([0, 1])),
+        lost_fraction=draw(st.sampled_from([0.0, lim.max_lost_fraction])),
+        sensor_status=draw(st.sampled_from([0, 0, 4])),
+        arm_status=draw(st.sampled_from([0, 0, 2])),
+        q_arm_rad=np.array(q),
+        p_flange_W=np.array(p),
+        tip_speed_cmd_m_s=abs(_near(draw, lim.max_tip_speed_m_s, bad == "tip")),
+        qd_cmd_rad_s=np.array(qd),
+        command_acked=draw(st.booleans()),
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(case=safety_inputs())
+def test_safety_checks_compiled_give_the_reference_verdict(case):
+    """The safety checks with the compiled array checks give the reference's verdict and
+    message on inputs inside, at and beyond every limit, NaN and of the wrong length."""
+    lim, x = case
+    assert violation(lim, x, lim.kernel_params()) == violation(lim, x)
+
+
+def test_safety_checks_compiled_pass_and_fail_where_the_reference_does():
+    """The compiled array checks are exercised both ways: at the limits they hold (the
+    scalar checks decide), one step beyond any of them they fail."""
+    lim = SafetyLimits.from_config(CFG)
+    at = SafetyInputs(np.array(lim.wrench_limit_S), 0, 0.0, 0, 0, -np.array(lim.joint_stop_rad),
+                      np.array(lim.workspace_max_W), lim.max_tip_speed_m_s,
+                      np.array(lim.qd_limits_rad_s), True)  # fmt: skip
+    assert kernels.limits_hold(*at[:1], at.q_arm_rad, at.p_flange_W, at.tip_speed_cmd_m_s,
+                               at.qd_cmd_rad_s, lim.kernel_params())  # fmt: skip
+    assert violation(lim, at, lim.kernel_params()) is None
+    beyond = at._replace(p_flange_W=np.array(lim.workspace_max_W) + [0, 0, 1e-9])
+    assert "workspace" in violation(lim, beyond, lim.kernel_params())
+
+
+@SETTINGS
+@given(
+    seed=seeds,
+    delay=st.integers(0, 6),
+    threshold=st.sampled_from([0.0, 1e-3]),
+    cap=st.sampled_from([0.2, 0.5, 1.0]),
+)
+def test_passivity_step_matches_reference(seed, delay, threshold, cap):
+    """The passivity controller compiled follows the reference step for step: the wrench
+    (passed through as the same object when no surplus, damped otherwise), the damper's
+    rate and dissipated energy, the observer's port energy, power and net energy, to
+    1e-12, over random wrenches, twists and model energies, with a reset and a live m."""
+    rng = np.random.default_rng(seed)
+    m = rng.uniform(0.5, 20.0, 6)
+    ref, fast = (PassivityController(1e-3, m, delay, threshold, cap, compiled=c)
+                 for c in (False, True))  # fmt: skip
+    damped = 0
+    for k in range(60):
+        if k == 30:
+            for pc in (ref, fast):
+                pc.reset(0.1, delay)
+                pc.m = m * 1.5
+        w, v = rng.normal(0, 10.0, 6), rng.normal(0, 0.2, 6)
+        if k % 7 == 3:
+            v[:] = 0.0  # no kinetic energy to damp
+        e = rng.uniform(0.0, 0.5)  # the model holds energy it may not have been given
+        a, b = ref.step(w, v, e), fast.step(w, v, e)
+        assert (a is w) == (b is w)
+        damped += a is not w
+        _close(b, a)
+        for name in ("beta_1_s", "dissipated_J"):
+            assert getattr(fast, name) == pytest.approx(getattr(ref, name), rel=1e-12, abs=1e-12)
+        x, y = fast.observer, ref.observer
+        assert x.e_port_J == pytest.approx(y.e_port_J, rel=1e-12, abs=1e-12)
+        assert x.power_W == pytest.approx(y.power_W, rel=1e-12, abs=1e-12)
+        assert x.net(e) == pytest.approx(y.net(e), rel=1e-12, abs=1e-12)
+    assert damped > 0
