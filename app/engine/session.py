@@ -297,7 +297,7 @@ class Session:
             qd_arm_rad_s=arm.qd_rad_s,
             qd_cmd_rad_s=out.qd_cmd_rad_s,
             p_tip_W=out.T_W_B.p,
-            quat_W_tip=out.T_W_B.quat(),
+            quat_W_tip=out.quat_W_B,
             dx=out.dx,
             v=out.v_W,
             twist_cmd_W=out.twist_cmd_W,
