@@ -14,8 +14,9 @@ from app.model.emulated import reference_mass_floor_kg
 
 LIGHT = "controller.m=[1.5,1.5,1.5,0.5,0.5,0.5]"
 """Below the reference world's least mass (1.77 kg on astro_landing), above the bound."""
-UNSTABLE = "controller.m=[0.8,0.8,0.8,0.5,0.5,0.5]"
-"""Below the mass bound (0.92 kg on astro_landing with inertial compensation)."""
+UNSTABLE = "controller.m=[0.6,0.6,0.6,0.5,0.5,0.5]"
+"""Below the mass bound (0.76 kg on astro_landing with inertial compensation and the
+predictor's same-instant pairing)."""
 INERTIAL = "controller.compensation.inertial=true"
 OFF = "experiment.reference=false"
 
@@ -33,7 +34,7 @@ def test_the_masses_sit_between_the_bound_and_the_floor() -> None:
     tests below test what they claim)."""
     cfg = config.load("astro_landing", [INERTIAL, LIGHT])
     bound = mass_bound(cfg, EmulationController.payload_model(cfg).mass_kg).mass_kg
-    assert 0.8 < bound < 1.5 < reference_mass_floor_kg(cfg)
+    assert 0.6 < bound < 1.5 < reference_mass_floor_kg(cfg)
 
 
 def test_with_the_reference_a_light_body_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
@@ -65,5 +66,5 @@ def test_without_the_reference_the_mass_bound_still_refuses(
     bound's message naming controller.m[0], and nothing about the reference world."""
     rc, err = _run(capsys, INERTIAL, UNSTABLE, OFF)
     assert rc == 2
-    assert "controller.m[0] = 0.8 kg is unstable: the loop needs m >" in err
+    assert "controller.m[0] = 0.6 kg is unstable: the loop needs m >" in err
     assert "reference world" not in err
