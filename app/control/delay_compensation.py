@@ -225,6 +225,17 @@ V_FLOOR_M_S = 0.003
 the spread of ``window`` samples moving at this speed, so a body at rest reads k = 0."""
 
 
+NOISE_FLOOR_SIGMAS = 6.0
+"""A measured force within this many of the sensor's noise sigmas counts as no force [-]."""
+
+
+def predictor_noise_floor_N(cfg: Config) -> float:
+    """The force predictor's noise floor [N]: :data:`NOISE_FLOOR_SIGMAS` times the sensor's
+    largest force noise sigma (``sensor.noise_std``; 6 sigma: about 2e-9 of the samples
+    of noise alone exceed it)."""
+    return NOISE_FLOOR_SIGMAS * max(float(x) for x in cfg.sensor.noise_std[:3])
+
+
 class ForcePredictor:
     """Contact-force prediction over the loop delay by a contact-stiffness estimate
     (module docstring); translational axes, rotational ones pass through."""
@@ -238,6 +249,7 @@ class ForcePredictor:
         contact_threshold_N: float = 0.5,
         accel_age_steps: int | None = None,
         body_mass_kg: float | None = None,
+        noise_floor_N: float = 0.0,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
@@ -252,7 +264,13 @@ class ForcePredictor:
         body_mass_kg: mass eq. (1) moves B with, M [kg] (the emulated body's: m + m_p
         when eq. (1) supplies the payload's inertia, m with inertial compensation); with
         M >= 2 m_p the stiffness is regressed on the measured force (:attr:`force_gain`);
-        None or lighter: on the contact-force estimate itself."""
+        None or lighter: on the contact-force estimate itself.
+        noise_floor_N: the payload's inertial force is removed on an axis only while the
+        measured force exceeds this [N] (:func:`predictor_noise_floor_N`): a force the sensor cannot
+        tell from its noise holds no inertial force worth removing, and removing
+        :math:`m_p \\hat a` there adds only the acceleration estimate's error (an arm
+        whose accelerations the sensor does not see, e.g. the fake rig's, would push the
+        virtual body with it)."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if sensor_delay_steps < 0 or window < 2 or (accel_age_steps or 0) < 0:
@@ -265,6 +283,7 @@ class ForcePredictor:
         self.delay_steps = int(sensor_delay_steps)
         self.window = int(window)
         self.contact_threshold_N = float(contact_threshold_N)
+        self.noise_floor_N = float(noise_floor_N)
         self.accel_age_steps = accel_age_steps
         age = 0 if accel_age_steps is None else int(accel_age_steps)
         self.pairing_steps = max(self.delay_steps, age)
@@ -320,6 +339,14 @@ class ForcePredictor:
         inv = 1.0 / self.dt
         return ((v[0] - pv[0]) * inv, (v[1] - pv[1]) * inv, (v[2] - pv[2]) * inv)
 
+    def _contact_force(self, f: Sequence[float], a: Sequence[float]) -> tuple[float, float, float]:
+        """F_c = F_m + m_p a on the axes where the measured force exceeds the sensor's
+        noise floor; F_m itself elsewhere (no force sensed: no inertial force to remove)."""
+        floor, mp = self.noise_floor_N, self.m_p
+        return tuple(  # type: ignore[return-value]
+            f[i] + mp * a[i] if abs(f[i]) > floor else f[i] for i in range(3)
+        )
+
     def step(
         self,
         wrench_W: np.ndarray,
@@ -343,11 +370,10 @@ class ForcePredictor:
         self._f.append((f[0], f[1], f[2]))
         self._a.append(a)
         self._p.append((float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
-        mp = self.m_p
         if len(self._p) <= self.pairing_steps:  # not yet a paired instant: pass through
-            return np.array((f[0] + mp * a[0], f[1] + mp * a[1], f[2] + mp * a[2], *f[3:6]))
+            return np.array((*self._contact_force(f, a), *f[3:6]))
         fo, ao, xo = self._f[0], self._a[0], self._p[0]  # all of the pairing instant
-        fc = (fo[0] + mp * ao[0], fo[1] + mp * ao[1], fo[2] + mp * ao[2])
+        fc = self._contact_force(fo, ao)
         self._fc.append(fc)
         self._fm.append(fo)
         self._x.append(xo)

@@ -314,7 +314,7 @@ class EmulationController:
         """The arm's measurement for the virtual stage (B's smoothed acceleration added;
         frames None: J_B_W, B's Jacobian, computed by the compiled front end)."""
         est = self.tip_estimator
-        a_tip = est.update(poses.T_W_B.p, arm.t_s) if est is not None else None
+        a_tip = est.update(poses.T_W_B.p, arm.sample_time_s) if est is not None else None
         return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
 
     def update(
@@ -326,7 +326,11 @@ class EmulationController:
         the drivers' link accounting (a simulated rig loses nothing). t_s: cycle time [s].
         """
         raw = wrench.wrench_S if wrench is not None else _NO_WRENCH
-        qdd = self.estimator.update(arm.q_rad, arm.t_s) if self.estimator is not None else None
+        qdd = (
+            self.estimator.update(arm.q_rad, arm.sample_time_s)
+            if self.estimator is not None
+            else None
+        )
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)

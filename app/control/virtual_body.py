@@ -65,6 +65,7 @@ from app.control.delay_compensation import (
     ForcePredictor,
     PassivityController,
     predictor_lead_s,
+    predictor_noise_floor_N,
 )
 from app.control.inertial import InertialCompensation
 from app.control.joint_estimator import smoother_half_width
@@ -176,6 +177,7 @@ class AdmittanceInput:
                 dc.window_cycles,
                 accel_age_steps=smoother_half_width(int(round(cfg.sensor.delay_s / self.dt))),
                 body_mass_kg=emulated_body(cfg).mass_kg,
+                noise_floor_N=predictor_noise_floor_N(cfg),
             )
             if dc.mode == "predictor"
             else None

@@ -551,7 +551,9 @@ class ArmBridge:
         if is_newer(p.ack_seq, self._ack):
             self._ack = p.ack_seq
         q, qd = np.array(p.q_rad), np.array(p.qd_rad_s)
-        self._latest = ArmState(t_s=t_s, q_rad=q, qd_rad_s=qd, seq=p.seq, status=p.status)
+        self._latest = ArmState(
+            t_s=t_s, q_rad=q, qd_rad_s=qd, seq=p.seq, status=p.status, t_sample_s=p.t_arm_s
+        )
 
     def _notice(self, p: ArmStatePacket) -> None:
         """A session notice, or a state of another session (lock held)."""

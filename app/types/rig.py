@@ -42,6 +42,15 @@ class ArmState:
     seq: int = 0
     status: int = 0
     """Servo status word; 0 is healthy (non-zero: braked, fault...)."""
+    t_sample_s: float | None = None
+    """When the arm took the sample, on its own servo clock [s] (regular, its cycles);
+    None: ``t_s`` is that time. ``t_s`` is when the host received it (a network's jitter):
+    differences of the angles are timed by this one (:meth:`sample_time_s`)."""
+
+    @property
+    def sample_time_s(self) -> float:
+        """The sample's time for differencing its angles [s] (``t_sample_s`` or ``t_s``)."""
+        return self.t_s if self.t_sample_s is None else self.t_sample_s
 
 
 @dataclass(frozen=True)

@@ -200,6 +200,37 @@ def test_predictor_ignores_noise_in_free_flight() -> None:
         assert np.allclose(out, w)
 
 
+def _unsensed_arm_impulse_Ns(noise_floor_N: float) -> float:
+    """Impulse [N s] the predictor adds to the measured force over 0.5 s of free flight in
+    which the arm changes pace (B from -0.10 to -0.13 m/s, in jerks: the smoother's
+    acceleration 1 m/s^2 rms around the mean 0.06 m/s^2, as on the fake rig, whose engine
+    runs behind real time in bursts) but the sensor sees only its noise (sigma 0.0125 N):
+    a sensor that does not report the arm's accelerations (the fake Net F/T's)."""
+    m_p, dt, d, h, n = 4.62, 1e-3, 10, 10, 500
+    pred = ForcePredictor(
+        dt, m_p, d, accel_age_steps=h, body_mass_kg=14.62, noise_floor_N=noise_floor_N
+    )
+    rng = np.random.default_rng(7)
+    jerks = np.repeat(rng.standard_normal(n // 10), 10)  # 10-cycle bursts
+    a_z = -0.03 / (n * dt) + (jerks - jerks.mean())  # integrates to -0.03 m/s exactly
+    impulse = 0.0
+    for k in range(n):
+        w = np.r_[0.0125 * rng.standard_normal(3), 0.0, 0.0, 0.0]
+        x = (0.0, 0.0, -0.1 * k * dt)
+        out = pred.step(w, (0.0, 0.0, -0.1), x, x, (0.0, 0.0, a_z[k]))
+        impulse += (out[2] - w[2]) * dt
+    return impulse
+
+
+def test_arm_accelerations_the_sensor_does_not_see_do_not_push_free_flight() -> None:
+    """A measured force within the sensor's noise floor (6 sigma) holds no inertial force:
+    the predictor passes it unchanged, so the arm's jerks add nothing (bound: 0); without
+    the floor it adds m_p times the arm's change of velocity (4.62 kg * 0.03 m/s =
+    0.139 N s: 9.5 mm/s on the 14.62 kg body, the fake rig's braked free flight)."""
+    assert _unsensed_arm_impulse_Ns(6.0 * 0.0125) == 0.0
+    assert _unsensed_arm_impulse_Ns(0.0) == pytest.approx(-4.62 * 0.03, rel=0.05)
+
+
 def test_predictor_bad_arguments_are_refused() -> None:
     """A negative delay or a one-sample window is refused with the allowed range."""
     with pytest.raises(ValueError, match="window >= 2"):

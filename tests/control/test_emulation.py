@@ -175,3 +175,38 @@ def test_parameter_change_is_ramped(ctl):
     assert 40.0 < seen[n // 2] < 60.0
     assert seen[-1] == pytest.approx(100.0)
     assert np.all(np.diff(seen) >= 0.0)
+
+
+def _tip_acceleration_after_jittered_arm(ctl, arm_clock: bool) -> np.ndarray:
+    """B's smoothed acceleration (the force predictor's) after 60 cycles of an arm turning
+    joint 2 at a steady 0.05 rad/s, sampled on its own 2 ms servo clock and received with
+    up to +-0.5 ms of network jitter (each sample read by two 1 ms cycles); arm_clock: the
+    driver gives the servo's time too (``t_sample_s``), else only the receive time."""
+    q0, qd = _home(ctl.cfg), np.zeros(7)
+    qd[1] = 0.05
+    rng = np.random.default_rng(5)
+    raw = _hanging_raw(ctl, q0)
+    arm = None
+    for k in range(60):
+        if k % 2 == 0:
+            t_arm = k * 1e-3
+            t_rx = t_arm + 1e-3 + rng.uniform(-5e-4, 5e-4)
+            arm = ArmState(
+                t_s=t_rx, q_rad=q0 + qd * t_arm, qd_rad_s=qd, seq=k // 2 + 1,
+                t_sample_s=t_arm if arm_clock else None,
+            )  # fmt: skip
+        ctl.update(arm, _sample(raw, k), HEALTHY, k * 1e-3)
+    assert ctl.tip_estimator is not None
+    return ctl.tip_estimator.qdd_rad_s2.copy()
+
+
+def test_tip_acceleration_is_timed_by_the_arm_clock(ctl):
+    """The predictor's tip acceleration differences the angles over the arm's own sample
+    times: on a steady joint rate it is B's centripetal acceleration (qd^2 r, about
+    1e-3 m/s^2); timed by the receive stamps, +-0.5 ms of jitter reads metres per second
+    squared (25 um of apparent position error over a 10 ms window), which the predictor
+    would multiply by the payload's 4.6 kg."""
+    assert np.abs(_tip_acceleration_after_jittered_arm(ctl, True)).max() < 5e-3
+    cfg = ctl.cfg
+    jittered = EmulationController(cfg)
+    assert np.abs(_tip_acceleration_after_jittered_arm(jittered, False)).max() > 0.1
