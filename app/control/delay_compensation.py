@@ -63,7 +63,16 @@ light virtual mass with inertial compensation, the gain would amplify the sensor
 :math:`F_c` is regressed there.)
 
 An axis counts as in contact only while the measured force exceeds the threshold too, so an
-acceleration estimate's noise never turns into a (clipped, hence braking) stiffness. This is
+acceleration estimate's noise never turns into a (clipped, hence braking) stiffness. The
+inertial force is removed only where the measured force exceeds the sensor's noise floor
+(:func:`predictor_noise_floor_N`, 6 sigma): a force within the noise holds no inertial force
+worth removing, and :math:`m_p \hat a_B` there is only the estimate's error, or, where the
+sensor does not see the arm's accelerations (the fake Net F/T reports the payload's weight
+alone), a push with the arm (measured on the fake rig: the arm jerking 0.6 m/s^2 rms as the
+engine ran behind real time in bursts changed the free-flying body's 0.13 m/s by up to
+0.011 m/s in 0.25 s; at 2.4 m/s^2 rms, while the smoother timed B's positions by their
+receive time instead of the arm's clock, ``ArmState.t_sample_s``, it slowed it by 0.02 to
+0.19 m/s, reversing it once). This is
 force prediction from an estimated contact stiffness as in HIL contact simulators
 (K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid simulator", Advanced
 Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.). Splitting off the payload
