@@ -6,36 +6,80 @@ the force rises and is pushed too hard while it falls, so it rebounds faster tha
 in. Two published remedies are implemented, both off by default, pure, explicit ``dt``.
 
 **Force predictor** (:class:`ForcePredictor`, ``mode: predictor``, the one that restores the
-restitution on the full testbed). A wrench sample arriving now is the contact force of
-``D = sensor.delay_s`` ago minus the payload's own inertial force then. The predictor
-removes that inertial force with the arm's *measured* tip acceleration of the same instant
-(from joint rates), estimates the local contact stiffness by regressing that contact force
-on the *measured* tip position of the same instants over the last ``N`` samples, and moves
-the contact force from where the tip was then to where the virtual body is now; the
-payload's inertial force of now is put back:
+restitution on the full testbed). A wrench sample arriving now is the mean contact force over
+the sensor period ending ``D = sensor.delay_s`` ago minus the payload's own inertial force
+then. The predictor works at one instant :math:`t_p = t - h` (``h = max(D, 5)`` cycles, the
+age of the encoder smoother's acceleration, :mod:`app.control.joint_estimator`; the sample is
+held ``h - D`` cycles): it removes the payload's inertial force with B's measured
+acceleration *of that instant* (the smoother over B's encoder-measured position), estimates
+the local contact stiffness by regressing the measured force on B's measured position of
+the same instants over the last ``N`` samples, and moves the force from where B was then to
+where the virtual body will be in the middle of this cycle:
 
-.. math::  F_c(t-D) = F_m(t) + m_p a_m(t - D), \qquad
-           \hat k = -\frac{\mathrm{cov}(F_c, x_m)}{\mathrm{var}(x_m)} \ge 0,
+.. math::  F_c(t_p) = F_m(t_p) + m_p\,\hat a_B(t_p), \qquad
+           \hat k = -\frac{M}{M - m_p}\,\frac{\mathrm{cov}(F_m, x_m)}{\mathrm{var}(x_m)} \ge 0,
 
-.. math::  q(t) = F_c(t-D) - \hat k\,\big(x_v(t) - x_m(t-D)\big) - m_p a_m(t).
+.. math::  \hat F_c = F_c(t_p) - \hat k\,\big(x_v(t) + t_a v_v(t) - x_m(t_p)\big),
+           \qquad t_a = \Delta t/2 + 1/(2 f_s)
 
-On the simulated arm (encoders, :mod:`app.sim.arm_interface`) the acceleration is not the
-difference of measured joint rates (one encoder count would be a metre per second squared)
-but the encoder angles' quadratic smoother of
-:class:`~app.control.joint_estimator.JointAccelerationSmoother` (its docstring says how it
-pairs). An axis counts as in contact only while the measured force exceeds the threshold too,
-so an acceleration estimate's noise never turns into a (clipped, hence braking) stiffness.
-Pairing the force with the measured pose of the same instant makes the estimate and the
-prediction independent of the arm's servo lag and command latency (the virtual pose ``x_v``
-is where the arm is being sent). Only the known sensor delay is used; nothing from the
-simulator. This is force prediction from an estimated contact stiffness as in HIL contact
-simulators (K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid
-simulator", Advanced Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.).
-Splitting off the payload inertia matters: a prediction that also extrapolates
-``-m_p a`` puts a lead on the inertial feedback loop, unstable once
-:math:`(m_p/m)\sqrt{1+\omega^2 D^2} > 1` below the servo bandwidth (measured: a linear
-extrapolation of the raw wrench over 22 ms diverged in free flight). Rotational axes pass
-through unchanged.
+(:func:`predictor_lead_s`: eq. (1) holds its input over the cycle, and the sample is its
+period's mean, half a sensor period older than its time stamp). The payload's inertia is not
+put back from a measurement: eq. (1) supplies it itself, implicitly in the step
+(:meth:`~app.control.admittance.AdmittanceController.with_own_inertia`), so the virtual body
+moves as the emulated body of mass :math:`m + m_p` with no lag on that inertia; with
+``compensation.inertial`` (mass m) nothing is put back. The arm is led over its own
+command-path lag (:func:`app.control.tracking.command_path_lag_s`, latency plus drive lag:
+the predictor covers the sensor, the lead the arm). Every parameter is the loop model's
+(sensor delay and rate, cycle, command latency, drive lag), none fitted to a preset.
+
+Why each piece (measured on the short runs of astro_landing and velocity_profile, realistic
+arm, 0 and 10 ms): without the lead ahead :math:`t_a`, the ideal arm (exact encoders, no
+latency or drive lag) gains +2.5 / +3.5 % restitution at 0 ms on both (the 1.25 ms of hold
+and sensor mean acting as a delay, 2.5 %/ms and 3.5 %/ms); the former pairing (the
+smoother's acceleration of ``h + D`` ago with the sample of ``D``, the inertial force put back
+from the extrapolated measured acceleration) left the two presets at +3.6 % and -0.5 %
+because the residual inertial force and the arm's lag mattered with opposite signs for a
+stiff spring and a damped mat; with the exact pairing and the implicit inertia the ideal arm
+is within 1 % on both at 0 and 10 ms, and the realistic arm's remaining error (vp +2.8 %,
+astro -4.9 % at 10 ms) was the arm's 4 ms command-path lag: the physical body overshoots the
+virtual one when contact ends (velocity_profile: virtual rebound 0.0843 m/s, the body's
+0.0879 m/s at contact end). With the lead: within 1 % on both. The smoother runs over B's
+position, not over the joint angles: :math:`J\ddot q` misses :math:`\dot J\dot q`
+(~0.03 m/s^2 at 0.13 m/s), a steady false force that tipped ASTRO over 3 s of flight.
+
+The stiffness comes from the measured force, not from :math:`F_c`: eq. (1) accelerates B by
+the contact force over the mass it moves, :math:`M` (:math:`\ddot x_B = F_c/M` along the
+contact, the arm tracking it), so the payload's inertial force takes :math:`m_p/M` of every
+change of :math:`F_c` and the measured force's stiffness is :math:`k\,(M - m_p)/M`. The
+smoother's acceleration carries the encoders' quantization (:math:`m_p \hat a_B` about
+0.5 N rms at h = 5, against the sensor's 0.0125 N): regressed, it reads a stiffness of
+about :math:`5000` N/m at 0.03 m/s whatever the contact, which the clip at 0 rectifies into
+a push against the motion, and the h + t_a of travel multiplies it. Measured on the
+``soft_landing`` plan (limbs crouching in free flight, their reaction on the sensor
+0.5-1 N, above the contact threshold): that regression pushed 47 mN s against the fall over
+the 0.4 s crouch (3.2 mm/s on the 14.6 kg body; touchdown +99 ms late against the
+free-floating reference), the measured force's 8.8 mN s (+10 ms). (With ``M < 2 m_p``, a
+light virtual mass with inertial compensation, the gain would amplify the sensor's noise:
+:math:`F_c` is regressed there.)
+
+An axis counts as in contact only while the measured force exceeds the threshold too, so an
+acceleration estimate's noise never turns into a (clipped, hence braking) stiffness. The
+inertial force is removed only where the measured force exceeds the sensor's noise floor
+(:func:`predictor_noise_floor_N`, 6 sigma): a force within the noise holds no inertial force
+worth removing, and :math:`m_p \hat a_B` there is only the estimate's error, or, where the
+sensor does not see the arm's accelerations (the fake Net F/T reports the payload's weight
+alone), a push with the arm (measured on the fake rig: the arm jerking 0.6 m/s^2 rms as the
+engine ran behind real time in bursts changed the free-flying body's 0.13 m/s by up to
+0.011 m/s in 0.25 s; at 2.4 m/s^2 rms, while the smoother timed B's positions by their
+receive time instead of the arm's clock, ``ArmState.t_sample_s``, it slowed it by 0.02 to
+0.19 m/s, reversing it once). This is
+force prediction from an estimated contact stiffness as in HIL contact simulators
+(K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid simulator", Advanced
+Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.). Splitting off the payload
+inertia matters: a prediction that also extrapolates ``-m_p a`` puts a lead on the inertial
+feedback loop, unstable once :math:`(m_p/m)\sqrt{1+\omega^2 D^2} > 1` below the servo
+bandwidth (measured: a linear extrapolation of the raw wrench over 22 ms diverged in free
+flight). Rotational axes pass through unchanged.
 
 **Passivity controller** (:class:`PassivityController`, ``mode: passivity``): the observer /
 controller (PO/PC) of
@@ -70,6 +114,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from app.config import Config
 from app.control import kernels
 from app.control.passivity import PassivityObserver, TwistDelayLine
 from app.model.pa10 import ArmFrames, PA10Kinematics
@@ -176,13 +221,32 @@ def tip_velocity_W(frames: ArmFrames, p_tip_W: np.ndarray, qd: np.ndarray) -> np
     return PA10Kinematics.jacobian_from_chain(frames, p_tip_W)[:3] @ np.asarray(qd, dtype=float)
 
 
+def predictor_lead_s(cfg: Config) -> float:
+    r"""How far ahead of the virtual body's pose the predictor puts the contact force [s]:
+    the zero-order hold (eq. 1 holds q over the cycle, so the force wanted is the one at
+    mid-cycle, :math:`\Delta t/2`) plus the sensor's averaging (a sample is the mean over
+    its period, centred half a sensor period, :math:`1/(2 f_s)`, before its time stamp)."""
+    return 0.5 * cfg.loop.dt + 0.5 / cfg.sensor.rate_hz
+
+
 V_FLOOR_M_S = 0.003
 """Velocity below which the stiffness regression is damped out [m/s]: its denominator gets
 the spread of ``window`` samples moving at this speed, so a body at rest reads k = 0."""
 
 
+NOISE_FLOOR_SIGMAS = 6.0
+"""A measured force within this many of the sensor's noise sigmas counts as no force [-]."""
+
+
+def predictor_noise_floor_N(cfg: Config) -> float:
+    """The force predictor's noise floor [N]: :data:`NOISE_FLOOR_SIGMAS` times the sensor's
+    largest force noise sigma (``sensor.noise_std``; 6 sigma: about 2e-9 of the samples
+    of noise alone exceed it)."""
+    return NOISE_FLOOR_SIGMAS * max(float(x) for x in cfg.sensor.noise_std[:3])
+
+
 class ForcePredictor:
-    """Contact-force prediction over the sensor delay by a contact-stiffness estimate
+    """Contact-force prediction over the loop delay by a contact-stiffness estimate
     (module docstring); translational axes, rotational ones pass through."""
 
     def __init__(
@@ -192,89 +256,142 @@ class ForcePredictor:
         sensor_delay_steps: int,
         window: int = 5,
         contact_threshold_N: float = 0.5,
+        accel_age_steps: int | None = None,
+        body_mass_kg: float | None = None,
+        noise_floor_N: float = 0.0,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
         window: samples in the stiffness regression (>= 2) [cycles].
         contact_threshold_N: an axis is in contact (k estimated) while the contact force
         along it exceeds this [N]; below it k = 0, so sensor noise in free flight never
-        turns into a stiffness that the predictor would multiply by the delay's travel."""
+        turns into a stiffness that the predictor would multiply by the delay's travel.
+        accel_age_steps: age of the acceleration signal given to :meth:`step` [cycles]
+        (the encoder smoother's half-width); None: no signal, the difference of the
+        measured tip velocity (half a cycle old) is used. Wrench, acceleration and tip
+        position are paired at the older of the two ages (:attr:`pairing_steps`).
+        body_mass_kg: mass eq. (1) moves B with, M [kg] (the emulated body's: m + m_p
+        when eq. (1) supplies the payload's inertia, m with inertial compensation); with
+        M >= 2 m_p the stiffness is regressed on the measured force (:attr:`force_gain`);
+        None or lighter: on the contact-force estimate itself.
+        noise_floor_N: the payload's inertial force is removed on an axis only while the
+        measured force exceeds this [N] (:func:`predictor_noise_floor_N`): a force the sensor cannot
+        tell from its noise holds no inertial force worth removing, and removing
+        :math:`m_p \\hat a` there adds only the acceleration estimate's error (an arm
+        whose accelerations the sensor does not see, e.g. the fake rig's, would push the
+        virtual body with it)."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        if sensor_delay_steps < 0 or window < 2:
+        if sensor_delay_steps < 0 or window < 2 or (accel_age_steps or 0) < 0:
             raise ValueError(
-                "sensor_delay_steps >= 0 and window >= 2 needed, "
-                f"got {sensor_delay_steps}, {window}"
+                "sensor_delay_steps >= 0, window >= 2 and accel_age_steps >= 0 needed, "
+                f"got {sensor_delay_steps}, {window}, {accel_age_steps}"
             )
         self.dt = float(dt)
         self.m_p = float(payload_mass_kg)
         self.delay_steps = int(sensor_delay_steps)
         self.window = int(window)
         self.contact_threshold_N = float(contact_threshold_N)
+        self.noise_floor_N = float(noise_floor_N)
+        self.accel_age_steps = accel_age_steps
+        age = 0 if accel_age_steps is None else int(accel_age_steps)
+        self.pairing_steps = max(self.delay_steps, age)
+        """Age of the instant the force, acceleration and tip position are paired at
+        [cycles]."""
+        M = body_mass_kg
+        self.force_gain = M / (M - self.m_p) if M is not None and M >= 2.0 * self.m_p else None
+        r"""Contact stiffness per unit stiffness of the measured force, :math:`M/(M - m_p)`
+        (module docstring); None: the contact-force estimate is regressed."""
         self.eps_m2 = window * (window * window - 1) / 12.0 * (V_FLOOR_M_S * dt) ** 2
         self.k_N_m: tuple[float, ...] = (0.0, 0.0, 0.0)
         """Contact stiffness estimate of the last step, per translational axis [N/m]."""
-        self._past: deque[tuple[float, ...]] = deque(maxlen=sensor_delay_steps + 1)
+        self._f: deque[tuple[float, float, float]] = deque(
+            maxlen=self.pairing_steps - self.delay_steps + 1
+        )
+        self._a: deque[tuple[float, float, float]] = deque(maxlen=self.pairing_steps - age + 1)
+        self._p: deque[tuple[float, float, float]] = deque(maxlen=self.pairing_steps + 1)
         self._fc: deque[tuple[float, float, float]] = deque(maxlen=window)
+        self._fm: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._x: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._v_prev: tuple[float, float, float] | None = None
 
     def reset(self) -> None:
         """Forget the history (emulation starts; the first cycles pass the wrench through)."""
-        self._past.clear()
-        self._fc.clear()
-        self._x.clear()
+        for d in (self._f, self._a, self._p, self._fc, self._fm, self._x):
+            d.clear()
         self._v_prev = None
         self.k_N_m = (0.0, 0.0, 0.0)
 
     def _stiffness(self, axis: int) -> float:
-        """k = -cov(F_c, x) / var(x) over the window, >= 0 (a contact never pulls) [N/m]."""
-        n = len(self._fc)
-        fm = sum(f[axis] for f in self._fc) / n
+        """k = -g cov(F_m, x) / var(x) over the window (g = :attr:`force_gain`; without it
+        F_c for g F_m), >= 0 (a contact never pulls) [N/m]."""
+        gain = self.force_gain
+        series = self._fc if gain is None else self._fm
+        n = len(series)
+        fm = sum(f[axis] for f in series) / n
         xm = sum(x[axis] for x in self._x) / n
         sxx = sxf = 0.0
-        for f, x in zip(self._fc, self._x, strict=True):
+        for f, x in zip(series, self._x, strict=True):
             d = x[axis] - xm
             sxx += d * d
             sxf += d * (f[axis] - fm)
-        return max(-sxf / (sxx + self.eps_m2), 0.0)
+        return max(-sxf / (sxx + self.eps_m2), 0.0) * (1.0 if gain is None else gain)
+
+    def _acceleration(
+        self, v_tip_W: Sequence[float] | np.ndarray, a_tip_W: Sequence[float] | np.ndarray | None
+    ) -> tuple[float, float, float]:
+        if a_tip_W is not None:
+            return (float(a_tip_W[0]), float(a_tip_W[1]), float(a_tip_W[2]))
+        v = (float(v_tip_W[0]), float(v_tip_W[1]), float(v_tip_W[2]))
+        pv = self._v_prev if self._v_prev is not None else v
+        self._v_prev = v
+        inv = 1.0 / self.dt
+        return ((v[0] - pv[0]) * inv, (v[1] - pv[1]) * inv, (v[2] - pv[2]) * inv)
+
+    def _contact_force(self, f: Sequence[float], a: Sequence[float]) -> tuple[float, float, float]:
+        """F_c = F_m + m_p a on the axes where the measured force exceeds the sensor's
+        noise floor; F_m itself elsewhere (no force sensed: no inertial force to remove)."""
+        floor, mp = self.noise_floor_N, self.m_p
+        return tuple(  # type: ignore[return-value]
+            f[i] + mp * a[i] if abs(f[i]) > floor else f[i] for i in range(3)
+        )
 
     def step(
         self,
         wrench_W: np.ndarray,
         v_tip_W: Sequence[float] | np.ndarray,
         p_tip_W: Sequence[float] | np.ndarray,
-        p_virtual_W: Sequence[float] | np.ndarray,
+        p_target_W: Sequence[float] | np.ndarray,
         a_tip_W: Sequence[float] | np.ndarray | None = None,
     ) -> np.ndarray:
-        """The wrench to feed eq. (1) this cycle [N, N m], (6,) in W.
+        """The contact wrench predicted at p_target_W [N, N m], (6,) in W: the payload's
+        inertial force removed (the caller supplies the emulated body's own).
 
         wrench_W: (6,) compensated measured wrench at B (``sensor_delay_steps`` old).
         v_tip_W, p_tip_W: measured velocity [m/s] and position [m] of B now (joints).
-        p_virtual_W: the virtual body's position now [m].
-        a_tip_W: B's acceleration signal [m/s^2] (a smoother's, itself some cycles old);
-        None: the difference of v_tip_W over the cycle. It is delayed like the positions.
+        p_target_W: where the contact force is wanted [m] (the virtual body, ahead by the
+        hold and the sensor's averaging, :class:`~app.control.virtual_body.AdmittanceInput`).
+        a_tip_W: B's acceleration ``accel_age_steps`` old [m/s^2] (the encoder smoother's);
+        None: the difference of v_tip_W over the cycle.
         """
-        vx, vy, vz = float(v_tip_W[0]), float(v_tip_W[1]), float(v_tip_W[2])
-        pv = self._v_prev if self._v_prev is not None else (vx, vy, vz)
-        self._v_prev = (vx, vy, vz)
-        inv = 1.0 / self.dt
-        a = ((vx - pv[0]) * inv, (vy - pv[1]) * inv, (vz - pv[2]) * inv)
-        if a_tip_W is not None:
-            a = (float(a_tip_W[0]), float(a_tip_W[1]), float(a_tip_W[2]))
-        self._past.append((*a, float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
-        old = self._past[0]  # tip acceleration and position when the sample was taken
+        a = self._acceleration(v_tip_W, a_tip_W)
         f = wrench_W.tolist() if isinstance(wrench_W, np.ndarray) else list(wrench_W)
-        mp = self.m_p
-        fc = (f[0] + mp * old[0], f[1] + mp * old[1], f[2] + mp * old[2])
+        self._f.append((f[0], f[1], f[2]))
+        self._a.append(a)
+        self._p.append((float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
+        if len(self._p) <= self.pairing_steps:  # not yet a paired instant: pass through
+            return np.array((*self._contact_force(f, a), *f[3:6]))
+        fo, ao, xo = self._f[0], self._a[0], self._p[0]  # all of the pairing instant
+        fc = self._contact_force(fo, ao)
         self._fc.append(fc)
-        self._x.append((old[3], old[4], old[5]))
-        if len(self._fc) < self.window or len(self._past) <= self.delay_steps:
-            return np.asarray(wrench_W, dtype=float)
+        self._fm.append(fo)
+        self._x.append(xo)
+        if len(self._fc) < self.window:
+            return np.array((*fc, *f[3:6]))
         th = self.contact_threshold_N
         k = tuple(  # in contact: the measured force too (acceleration noise is not contact)
-            self._stiffness(i) if abs(fc[i]) > th and abs(f[i]) > th else 0.0 for i in range(3)
+            self._stiffness(i) if abs(fc[i]) > th and abs(fo[i]) > th else 0.0 for i in range(3)
         )
         self.k_N_m = k
-        out = [fc[i] - k[i] * (float(p_virtual_W[i]) - old[3 + i]) - mp * a[i] for i in range(3)]
+        out = [fc[i] - k[i] * (float(p_target_W[i]) - xo[i]) for i in range(3)]
         return np.array((out[0], out[1], out[2], f[3], f[4], f[5]))

@@ -43,7 +43,7 @@ from app.maths.se3 import SE3
 from app.model.astro import posture_com_shift_B, rest_posture_rad, sagged_posture_rad
 from app.model.limb_gravity import limb_load_gravity_W
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
-from app.model.pa10 import PA10Kinematics
+from app.model.pa10 import ArmFrames, PA10Kinematics
 from app.types.rig import ArmState, DriverHealth, WrenchSample
 
 _NO_WRENCH = np.full(6, np.nan)
@@ -83,15 +83,33 @@ class ControllerOutput(NamedTuple):
 def joint_estimator_from_config(
     cfg: Config, compiled: bool = False
 ) -> JointAccelerationSmoother | None:
-    """The arm's joint accelerations at the F/T sample's age, for the force predictor
-    (None in other modes): a window of half-width
+    """The arm's joint accelerations at the F/T sample's age, for the angular part of the
+    inertial compensation with the force predictor (None otherwise): a window of half-width
     :func:`~app.control.joint_estimator.smoother_half_width` of the sensor delay.
     compiled: the smoother's compiled update."""
-    if cfg.controller.delay_compensation.mode != "predictor":
+    if cfg.controller.delay_compensation.mode != "predictor" or not (
+        cfg.controller.compensation.inertial
+    ):
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
     return JointAccelerationSmoother(
         cfg.loop.dt, smoother_half_width(delay_steps), compiled=compiled
+    )
+
+
+def tip_estimator_from_config(
+    cfg: Config, compiled: bool = False
+) -> JointAccelerationSmoother | None:
+    """B's acceleration in W at the F/T sample's age for the force predictor (None in other
+    modes): the same smoother over B's measured position, so the acceleration is the
+    position's own second derivative (J qdd alone misses J' qd, ~v^2 / 0.5 m: 0.03 m/s^2 at
+    0.13 m/s, a steady 0.15 N on the payload's inertial force). compiled: as
+    :func:`joint_estimator_from_config`."""
+    if cfg.controller.delay_compensation.mode != "predictor":
+        return None
+    delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
+    return JointAccelerationSmoother(
+        cfg.loop.dt, smoother_half_width(delay_steps), size=3, compiled=compiled
     )
 
 
@@ -130,8 +148,10 @@ class EmulationController:
         self.virtual = VirtualBody(admittance, inputs, cfg.controller.ramp_time_s, bound)
         self.tracker = Tracker.from_config(cfg, self.mount.T_F_B)
         self.estimator = joint_estimator_from_config(cfg, compiled)
-        """Joint accelerations at the F/T sample's age for the force predictor (None in
-        other modes)."""
+        """Joint accelerations at the F/T sample's age (predictor with inertial compensation;
+        None otherwise)."""
+        self.tip_estimator = tip_estimator_from_config(cfg, compiled)
+        """B's acceleration in W at the F/T sample's age for the force predictor."""
         self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None
         self._last_seq = -1
         self._age = 0
@@ -283,6 +303,20 @@ class EmulationController:
             self._age += 1
         return self._age
 
+    def _measurement(
+        self,
+        arm: ArmState,
+        frames: ArmFrames | None,
+        poses: MountPoses,
+        qdd: np.ndarray | None,
+        J_B_W: np.ndarray | None = None,
+    ) -> ArmMeasurement:
+        """The arm's measurement for the virtual stage (B's smoothed acceleration added;
+        frames None: J_B_W, B's Jacobian, computed by the compiled front end)."""
+        est = self.tip_estimator
+        a_tip = est.update(poses.T_W_B.p, arm.sample_time_s) if est is not None else None
+        return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
+
     def update(
         self, arm: ArmState, wrench: WrenchSample | None, health: DriverHealth, t_s: float
     ) -> ControllerOutput:
@@ -292,20 +326,23 @@ class EmulationController:
         the drivers' link accounting (a simulated rig loses nothing). t_s: cycle time [s].
         """
         raw = wrench.wrench_S if wrench is not None else _NO_WRENCH
-        qdd = self.estimator.update(arm.q_rad, arm.t_s) if self.estimator is not None else None
+        qdd = (
+            self.estimator.update(arm.q_rad, arm.sample_time_s)
+            if self.estimator is not None
+            else None
+        )
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             poses, w_B = front.poses, front.wrench_B_W
-            measured = ArmMeasurement(None, poses, arm.qd_rad_s, qdd, front.J_B_W)
-            virtual = self.virtual.step(w_B, measured)
+            virtual = self.virtual.step(w_B, self._measurement(arm, None, poses, qdd, front.J_B_W))
             tracking = stages.track(arm.q_rad, front, virtual)
             quat_W_B = front.quat_W_B
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-            virtual = self.virtual.step(w_B, ArmMeasurement(frames, poses, arm.qd_rad_s, qdd))
+            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd))
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
             quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)

@@ -61,8 +61,14 @@ from app.control.admittance import (
     check_stable,
     ramp_params,
 )
-from app.control.delay_compensation import ForcePredictor, PassivityController
+from app.control.delay_compensation import (
+    ForcePredictor,
+    PassivityController,
+    predictor_lead_s,
+    predictor_noise_floor_N,
+)
 from app.control.inertial import InertialCompensation
+from app.control.joint_estimator import smoother_half_width
 from app.control.mass_stability import MassBound, check_masses, mass_bound
 from app.control.wrench import PayloadModel
 from app.maths import rotations as rot
@@ -89,6 +95,9 @@ class ArmMeasurement(NamedTuple):
     """(7,) joint accelerations at the F/T sample's age [rad/s^2]
     (:class:`~app.control.joint_estimator.JointAccelerationSmoother`; None: the predictor
     differences the measured tip velocity)."""
+    a_tip_W: np.ndarray | None = None
+    """(3,) B's acceleration in W at the F/T sample's age [m/s^2] (the smoother over B's
+    measured position; None: J qdd, or the predictor differences the tip velocity)."""
     J_B_W: np.ndarray | None = None
     """(6, 7) geometric Jacobian of B in W [m/rad; 1] (the compiled front end's); None:
     computed from ``frames`` when stage 2 needs it (:meth:`jacobian_B`)."""
@@ -166,17 +175,27 @@ class AdmittanceInput:
                 payload.mass_kg,
                 int(round(cfg.sensor.delay_s / self.dt)),
                 dc.window_cycles,
+                accel_age_steps=smoother_half_width(int(round(cfg.sensor.delay_s / self.dt))),
+                body_mass_kg=emulated_body(cfg).mass_kg,
+                noise_floor_N=predictor_noise_floor_N(cfg),
             )
             if dc.mode == "predictor"
             else None
         )
         """Contact-force predictor over the loop delay (mode 'predictor')."""
+        self.predict_ahead_s = predictor_lead_s(cfg)
+        """How far past the virtual body's pose the contact force is predicted [s]."""
         comp = cfg.controller.compensation
+        self.own_inertia_kg = (
+            payload.mass_kg if self.predictor is not None and not comp.inertial else 0.0
+        )
+        """Payload mass whose inertia eq. (1) adds itself (the predictor removes the
+        sensed one) [kg]."""
         self.inertial = (
             InertialCompensation(
                 self.dt,
                 payload.mass_kg,
-                # the predictor's output carries the payload's inertial force of now
+                # the predictor's force is already free of the payload's inertial force
                 0 if self.predictor is not None else int(round(cfg.sensor.delay_s / self.dt)),
                 comp.accel_window_cycles,
             )
@@ -222,10 +241,11 @@ class AdmittanceInput:
         if self.predictor is not None:
             assert J is not None
             v_tip = J[:3] @ arm.qd_rad_s
-            a_tip = None
-            if arm.qdd_rad_s2 is not None:  # J qdd; J' qd (~v^2 / 1 m) is left out
+            a_tip = arm.a_tip_W
+            if a_tip is None and arm.qdd_rad_s2 is not None:  # J qdd: J' qd is left out
                 a_tip = J[:3] @ arm.qdd_rad_s2
-            w_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, virtual.p_W, a_tip)
+            target = virtual.p_W + self.predict_ahead_s * virtual.twist_W[:3]
+            w_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, target, a_tip)
         else:
             w_in = w_pc if self.compensate_delay else wrench_B_W
         q_in = w_in + self.external_W
@@ -235,7 +255,10 @@ class AdmittanceInput:
             accel = None  # with the predictor: the same acceleration it put back
             if self.predictor is not None and arm.qdd_rad_s2 is not None:
                 accel = J @ arm.qdd_rad_s2
-            q_in = q_in + self.inertial.step(J, arm.qd_rad_s, com_rel, accel)
+            w_in = self.inertial.step(J, arm.qd_rad_s, com_rel, accel)
+            if self.predictor is not None:
+                w_in[:3] = 0.0  # the predictor's force is free of it already
+            q_in = q_in + w_in
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
 
@@ -342,6 +365,8 @@ class VirtualBody:
             self._advance_ramp()
             adm = self.admittance
             q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm)
+            if self.inputs.own_inertia_kg > 0.0:
+                q_in = adm.with_own_inertia(q_in, self.inputs.own_inertia_kg)
             st = adm.step(q_in)
             self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, st.accel_W, reading)
         else:  # holding, or no usable wrench: stay, nothing accelerates

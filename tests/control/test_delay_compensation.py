@@ -106,18 +106,86 @@ def test_predictor_recovers_the_undelayed_spring_force() -> None:
     assert out[2] == pytest.approx(truth[-1], rel=1e-3)
 
 
-def test_predictor_removes_then_restores_payload_inertia() -> None:
-    """A payload accelerating in free flight reads its inertial force now, not D ago."""
-    m_p, dt, d = 4.0, 1e-3, 5
-    pred = ForcePredictor(dt, m_p, sensor_delay_steps=d)
-    acc = lambda t: 0.5 * t  # noqa: E731  ramp of acceleration [m/s^2]
-    vel = lambda t: 0.25 * t * t  # noqa: E731
-    out = np.zeros(6)
+def test_predictor_removes_the_payload_inertia_of_the_sample_instant() -> None:
+    """A payload accelerating in free flight: the sensor reads -m_p a of D cycles ago, the
+    acceleration signal is h > D cycles old; paired at h, the output (the contact force) is
+    zero to rounding, and a newer or older pairing would not be."""
+    m_p, dt, d, h = 4.0, 1e-3, 5, 8
+    pred = ForcePredictor(dt, m_p, sensor_delay_steps=d, accel_age_steps=h)
+    assert pred.pairing_steps == h
+    acc = lambda t: 0.5 * t + 20.0 * t * t  # noqa: E731  [m/s^2]
     for k in range(40):
         t = k * dt
-        w = np.array([0.0, 0.0, -m_p * acc(t - d * dt + 0.5 * dt), 0.0, 0.0, 0.0])
-        out = pred.step(w, (0.0, 0.0, vel(t)), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-    assert out[2] == pytest.approx(-m_p * acc(39 * dt + 0.5 * dt), rel=1e-6)
+        w = np.array([0.0, 0.0, -m_p * acc(t - d * dt), 0.0, 0.0, 0.0])
+        out = pred.step(
+            w, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0, 0, acc(t - h * dt))
+        )
+        if k > h:
+            assert abs(out[2]) < 1e-12
+    assert abs(m_p * (acc(39 * dt - d * dt) - acc(39 * dt - h * dt))) > 1e-3
+
+
+def test_predictor_reads_the_stiffness_from_the_measured_force() -> None:
+    """On a spring with the payload accelerating as eq. (1) moves B (a = F_c / M), the
+    sensor reads F_c (M - m_p) / M; scaled by M / (M - m_p) its regression is the spring's
+    stiffness (up to the velocity floor), as the regression of F_c itself would be."""
+    k_wall, v, m_p, M, d = 3000.0, 0.1, 4.62, 14.62, 10
+    k_read = k_wall / (1.0 + (V_FLOOR_M_S / v) ** 2)
+    for body in (M, None):
+        pred = ForcePredictor(1e-3, m_p, d, accel_age_steps=d, body_mass_kg=body)
+        assert (pred.force_gain is None) == (body is None)
+        for k in range(60):
+            t = k * 1e-3
+            f_c = k_wall * max(v * (t - d * 1e-3), 0.0)  # the contact force of D ago
+            w = np.array([0.0, 0.0, f_c * (1.0 - m_p / M), 0.0, 0.0, 0.0])
+            a_old = (0.0, 0.0, k_wall * max(v * (t - d * 1e-3), 0.0) / M)  # a of D ago
+            x = (0.0, 0.0, -v * t)
+            pred.step(w, (0.0, 0.0, -v), x, x, a_old)
+        assert pred.k_N_m[2] == pytest.approx(k_read, rel=1e-9)
+    assert ForcePredictor(1e-3, m_p, 1, body_mass_kg=1.5 * m_p).force_gain is None
+
+
+def _crouch_correction_Ns(body_mass_kg: float | None) -> tuple[float, float]:
+    """(impulse the predictor's stiffness term adds over a crouch in free flight [N s], its
+    closed-form bound). B falls at 0.03 m/s; the sensor reads the limbs' reaction
+    -m_p c'' of a cubic crouch (the CoM 7 mm along z in 0.4 s, 0.5-1 N: above the contact
+    threshold) 1 cycle late; the acceleration is the encoder smoother's (h = 5) over B's
+    position with +-2 um of seeded quantization error (m_p a about 0.4 N rms, as measured on
+    the testbed). A twin with no contact (threshold inf) gives the output without the term.
+    Bound: a force that is no function of position is read as the stiffness
+    -g (dF/dt) / v at most, and the term moves it h cycles ahead, so the impulse is at most
+    g h dt R, R = 12 m_p dc / T^2 the reaction's total rise (g = M / (M - m_p))."""
+    from app.control.joint_estimator import JointAccelerationSmoother
+
+    dt, d, h, m_p, M, v = 1e-3, 1, 5, 4.62, 14.62, -0.03
+    dc, T = 0.007, 0.4
+    reaction = lambda t: -m_p * dc * (6.0 - 12.0 * t / T) / T**2 if 0.0 <= t < T else 0.0  # noqa: E731
+    preds = [
+        ForcePredictor(dt, m_p, d, accel_age_steps=h, body_mass_kg=body_mass_kg, **kw)
+        for kw in ({}, {"contact_threshold_N": float("inf")})
+    ]
+    smoother = JointAccelerationSmoother(dt, h, size=3)
+    rng = np.random.default_rng(3)
+    impulse = 0.0
+    for k in range(700):
+        t = k * dt - 0.1
+        x = np.array([0.0, 0.0, v * t])
+        a = smoother.update(x + rng.uniform(-2e-6, 2e-6, 3), t).copy()
+        w = np.array([0.0, 0.0, reaction(t - d * dt), 0.0, 0.0, 0.0])
+        out, bare = (p.step(w, (0.0, 0.0, v), x, x, a) for p in preds)
+        impulse += (out[2] - bare[2]) * dt
+    return impulse, M / (M - m_p) * h * dt * 12.0 * m_p * dc / T**2
+
+
+def test_limb_reaction_in_free_flight_is_not_read_as_a_stiffness() -> None:
+    """Limbs moving in free flight: the stiffness read from the measured force adds at most
+    the closed-form bound (measured 0.4 of it); read from F_c, whose acceleration carries the
+    encoders' noise, the clipped regression pushes against the motion far beyond it (the
+    soft_landing plan's touchdown was +99 ms late so: 47 mN s over its crouch)."""
+    impulse, bound = _crouch_correction_Ns(14.62)
+    assert 0.0 <= impulse <= bound
+    noisy, _ = _crouch_correction_Ns(None)
+    assert noisy > 2.0 * bound
 
 
 def test_predictor_ignores_noise_in_free_flight() -> None:
@@ -132,12 +200,45 @@ def test_predictor_ignores_noise_in_free_flight() -> None:
         assert np.allclose(out, w)
 
 
+def _unsensed_arm_impulse_Ns(noise_floor_N: float) -> float:
+    """Impulse [N s] the predictor adds to the measured force over 0.5 s of free flight in
+    which the arm changes pace (B from -0.10 to -0.13 m/s, in jerks: the smoother's
+    acceleration 1 m/s^2 rms around the mean 0.06 m/s^2, as on the fake rig, whose engine
+    runs behind real time in bursts) but the sensor sees only its noise (sigma 0.0125 N):
+    a sensor that does not report the arm's accelerations (the fake Net F/T's)."""
+    m_p, dt, d, h, n = 4.62, 1e-3, 10, 10, 500
+    pred = ForcePredictor(
+        dt, m_p, d, accel_age_steps=h, body_mass_kg=14.62, noise_floor_N=noise_floor_N
+    )
+    rng = np.random.default_rng(7)
+    jerks = np.repeat(rng.standard_normal(n // 10), 10)  # 10-cycle bursts
+    a_z = -0.03 / (n * dt) + (jerks - jerks.mean())  # integrates to -0.03 m/s exactly
+    impulse = 0.0
+    for k in range(n):
+        w = np.r_[0.0125 * rng.standard_normal(3), 0.0, 0.0, 0.0]
+        x = (0.0, 0.0, -0.1 * k * dt)
+        out = pred.step(w, (0.0, 0.0, -0.1), x, x, (0.0, 0.0, a_z[k]))
+        impulse += (out[2] - w[2]) * dt
+    return impulse
+
+
+def test_arm_accelerations_the_sensor_does_not_see_do_not_push_free_flight() -> None:
+    """A measured force within the sensor's noise floor (6 sigma) holds no inertial force:
+    the predictor passes it unchanged, so the arm's jerks add nothing (bound: 0); without
+    the floor it adds m_p times the arm's change of velocity (4.62 kg * 0.03 m/s =
+    0.139 N s: 9.5 mm/s on the 14.62 kg body, the fake rig's braked free flight)."""
+    assert _unsensed_arm_impulse_Ns(6.0 * 0.0125) == 0.0
+    assert _unsensed_arm_impulse_Ns(0.0) == pytest.approx(-4.62 * 0.03, rel=0.05)
+
+
 def test_predictor_bad_arguments_are_refused() -> None:
     """A negative delay or a one-sample window is refused with the allowed range."""
     with pytest.raises(ValueError, match="window >= 2"):
         ForcePredictor(1e-3, 1.0, 5, window=1)
     with pytest.raises(ValueError, match="sensor_delay_steps >= 0"):
         ForcePredictor(1e-3, 1.0, -1)
+    with pytest.raises(ValueError, match="accel_age_steps >= 0"):
+        ForcePredictor(1e-3, 1.0, 5, accel_age_steps=-1)
 
 
 def test_tip_velocity_matches_finite_differences_of_the_point() -> None:
@@ -158,12 +259,14 @@ def test_tip_velocity_matches_finite_differences_of_the_point() -> None:
 # ------------------------------------------------------------------ full simulation
 
 
-def _restitution_error_pct(delay_s: float, mode: str, *extra: str) -> float:
+def _restitution_error_pct(
+    delay_s: float, mode: str, *extra: str, preset: str = "astro_landing"
+) -> float:
     from app.config import load
     from app.experiments.runner import run_experiment
 
     cfg = load(
-        "astro_landing",
+        preset,
         [f"sensor.delay_s={delay_s}", f'controller.delay_compensation.mode="{mode}"', *extra],
     )
     s = run_experiment(cfg).summary
@@ -176,6 +279,14 @@ def _restitution_error_pct(delay_s: float, mode: str, *extra: str) -> float:
 def test_astro_landing_restitution_within_2_percent_at_10_ms() -> None:
     """With the predictor on, a 10 ms sensor delay leaves e within 2 % of the reference."""
     assert abs(_restitution_error_pct(0.01, "predictor")) <= 2.0
+
+
+@pytest.mark.slow
+def test_velocity_profile_restitution_within_2_percent_at_10_ms() -> None:
+    """The stiff elastic pad too (the predictor's loop model serves both presets, nothing
+    tuned per preset): at 10 ms sensor delay, realistic arm, e within 2 % of the reference
+    (measured -0.83 %; the former pairing +3.65 %)."""
+    assert abs(_restitution_error_pct(0.01, "predictor", preset="velocity_profile")) <= 2.0
 
 
 @pytest.mark.slow

@@ -63,9 +63,10 @@ def test_departure_speed_is_the_momentum_the_push_gives():
 def test_soft_landing_is_a_go_in_both_worlds():
     """The soft landing on Eros passes every check in the reference world and on the
     simulated testbed; the testbed's touchdown is within 20 ms of the free-floating world's
-    and its base velocity after touchdown within 5 % (issue 13's aims: +3 ms and 3.5 %
-    measured; -27 ms and 5.7 % while the limbs sagged under 1 g and the launch handed its
-    tracking transient to eq. (1); 6.5 % with the `lead` delay compensation). A lab
+    and its base velocity after touchdown within 5 % (issue 13's aims: +10 ms and 2.5 %
+    measured; +99 ms while the predictor read the crouch's reaction with the encoders'
+    noise as a stiffness; -27 ms and 5.7 % while the limbs sagged under 1 g and the launch
+    handed its tracking transient to eq. (1); 6.5 % with the `lead` delay compensation). A lab
     execution is this emulation preview bit for bit (tests/experiments/test_execute.py)."""
     from app.analysis.plan_compare import Track, compare
 
