@@ -252,15 +252,38 @@ class AdmittanceInput:
         if self.inertial is not None:
             assert J is not None
             com_rel = arm.poses.T_W_S.apply(self.com_S) - p_W_B
-            accel = None  # with the predictor: the same acceleration it put back
-            if self.predictor is not None and arm.qdd_rad_s2 is not None:
-                accel = J @ arm.qdd_rad_s2
+            accel = None  # with the predictor: the acceleration it removed (predictor_accel)
+            if self.predictor is not None:
+                accel = predictor_accel_W(J, arm)
             w_in = self.inertial.step(J, arm.qd_rad_s, com_rel, accel)
             if self.predictor is not None:
                 w_in[:3] = 0.0  # the predictor's force is free of it already
             q_in = q_in + w_in
         q_in[2] -= self.emulated_mass_kg * self.gravity_m_s2
         return q_in, reading
+
+
+def predictor_accel_W(J_B_W: np.ndarray, arm: ArmMeasurement) -> np.ndarray | None:
+    r"""(6,) B's acceleration at the F/T sample's age for the inertial compensation with the
+    force predictor [m/s^2, rad/s^2] (None: neither smoother runs).
+
+    Linear: the smoother over B's measured position (``arm.a_tip_W``), the acceleration the
+    predictor removed the payload's inertial force with, so the payload's moment about B,
+    :math:`r \times m_p a`, is that same force's. Not :math:`J\ddot q`: it misses
+    :math:`\dot J\dot q` (0.03 m/s^2 at 0.13 m/s), and that false steady acceleration's
+    moment through the payload's CoM 4.5 cm below B (6 mN m on astro_landing) tilted the
+    emulated ASTRO 3 deg over its 3 s of free flight (pitch -0.035 rad/s at touchdown,
+    -0.0003 with B's own acceleration): an off-centre impact that left it spinning (0.40
+    rad/s) and cut the restitution at 2 x the robot's mass by 74 %.
+    Angular: :math:`J_\omega\ddot q` from the joint-angle smoother (its
+    :math:`\dot J_\omega\dot q` is second order in the joint rates: 2e-5 N m of the
+    pitch moment in free flight, measured)."""
+    if arm.qdd_rad_s2 is None:
+        return None
+    accel = J_B_W @ arm.qdd_rad_s2
+    if arm.a_tip_W is not None:
+        accel[:3] = arm.a_tip_W
+    return accel
 
 
 def checked_mass_bound(cfg: Config, payload_mass_kg: float) -> MassBound:

@@ -161,6 +161,32 @@ def test_input_wrench_inertial_term_is_the_measured_arm_acceleration() -> None:
     assert abs(expected[2] - payload.mass_kg * a_virtual[2]) > 1.0
 
 
+def test_with_the_predictor_the_inertial_moment_is_of_bs_own_acceleration() -> None:
+    """Predictor + inertial compensation: the payload's moment about B added back is
+    r x m_p (a_B + alpha x r) with a_B the smoother's acceleration of B's measured position
+    (the one the predictor removed the force with), not J qdd, which misses J' qd (a false
+    steady acceleration whose moment tilted the emulated robot in free flight)."""
+    cfg = _cfg("controller.compensation.inertial=true")
+    vb = _body(cfg)
+    vb.hold(T_START)
+    assert vb.inputs.predictor is not None and vb.inputs.inertial is not None
+    arm0 = _arm(cfg)
+    qdd = np.array([0.0, 0.2, 0.0, -0.3, 0.0, 0.1, 0.0])
+    J = PA10Kinematics.jacobian_from_chain(arm0.frames, arm0.poses.T_W_B.p)
+    a_tip = J[:3] @ qdd + np.array([0.4, -0.2, 0.1])  # J' qd != 0
+    arm = ArmMeasurement(arm0.frames, arm0.poses, np.zeros(7), qdd, a_tip)
+    w_B = np.array([0.0, 0.0, 0.0, 0.01, -0.02, 0.005])  # no force: nothing to predict
+    q, _ = vb.inputs.wrench(w_B, vb.state, 0.0, arm)
+    payload = EmulationController.payload_model(cfg)
+    com_rel = arm0.poses.T_W_S.apply(payload.com_S) - arm0.poses.T_W_B.p
+    alpha = J[3:] @ qdd
+    a_com = a_tip + np.cross(alpha, com_rel)
+    expected = w_B[3:] + np.cross(com_rel, payload.mass_kg * a_com)
+    np.testing.assert_allclose(q[3:], expected, atol=1e-12)
+    wrong = w_B[3:] + np.cross(com_rel, payload.mass_kg * (J[:3] @ qdd + np.cross(alpha, com_rel)))
+    assert np.max(np.abs(wrong - expected)) > 1e-2  # the test tells the two apart
+
+
 def test_passivity_mode_damps_an_energy_surplus() -> None:
     """Energy the port did not supply (here the emulated weight's work while falling) shows
     as a damper rate beta > 0; only in mode passivity does it act (a slower fall)."""
