@@ -234,6 +234,12 @@ V_FLOOR_M_S = 0.003
 the spread of ``window`` samples moving at this speed, so a body at rest reads k = 0."""
 
 
+FORCE_GAIN_MIN_MASS_RATIO = 2.0
+"""Least emulated mass, in payload masses, whose contact stiffness the predictor regresses
+on the measured force (gain M / (M - m_p) <= 2); lighter, on the contact-force estimate
+(:attr:`ForcePredictor.force_gain`; the contact bound of :mod:`app.control.mass_stability`)."""
+
+
 NOISE_FLOOR_SIGMAS = 6.0
 """A measured force within this many of the sensor's noise sigmas counts as no force [-]."""
 
@@ -299,7 +305,11 @@ class ForcePredictor:
         """Age of the instant the force, acceleration and tip position are paired at
         [cycles]."""
         M = body_mass_kg
-        self.force_gain = M / (M - self.m_p) if M is not None and M >= 2.0 * self.m_p else None
+        self.force_gain = (
+            M / (M - self.m_p)
+            if M is not None and M >= FORCE_GAIN_MIN_MASS_RATIO * self.m_p
+            else None
+        )
         r"""Contact stiffness per unit stiffness of the measured force, :math:`M/(M - m_p)`
         (module docstring); None: the contact-force estimate is regressed."""
         self.eps_m2 = window * (window * window - 1) / 12.0 * (V_FLOOR_M_S * dt) ** 2

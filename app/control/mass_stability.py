@@ -50,6 +50,27 @@ manipulator payload for 0-g emulation of spacecraft", IJRR 28(7), 2009: below th
 inertia the loop needs what the sensor cannot give without delay), here for the discrete
 loop with its delays. Only free flight is modelled: in contact the table adds a
 (stabilising) spring, and the delayed contact force is the delay compensation's business.
+
+**The contact bound** (:attr:`MassBound.contact_ratio`, scheme ``smoothed``): in contact the
+force predictor extrapolates the contact force over its pairing age with a stiffness
+regressed over the last few samples. For an emulated body of at least
+:data:`~app.control.delay_compensation.FORCE_GAIN_MIN_MASS_RATIO` payload masses it regresses
+the measured force (clean: the sensor's 0.0125 N of noise); lighter, the contact-force
+estimate :math:`F_m + m_p \hat a`, which carries the smoother's acceleration error into the
+stiffness: the encoders' noise (about 0.5 N at h = 5, 40 times the sensor's) and, with exact
+encoders too, its fit over +-h cycles of the contact's fast transients. Its stiffness then
+swings from 0 to 40 times the contact's near the turning point of the compression (measured
+on astro_landing at 0.75 x the robot's mass: 0 to 234 kN/m against the contact's 5.1 kN/m
+in series), and the predicted force with it. Measured with inertial compensation
+(restitution against the reference, ``mgemu sweep astro_landing --key mass_ratio``): with
+the realistic arm interface within 2.0 % at 2 x the payload's mass (0.6 % with seed 7) and
+0.3-0.6 % at 2.2-3 x, but from -44 % to +4 % at 0.8-1.9 x with no trend (-0.9 % at 1 x, yet
+-32 % there once the angular inertial term moved by 2e-5 N m) and faults (sensor saturation)
+at 0.75 and 0.5 x; with the ideal one (exact encoders, no drive lag) -7.6 % and -30 % at
+1.5 and 1 x, faults at 0.75 and 0.5 x. So, with the predictor and inertial compensation, a
+mass below the contact bound is refused with the reason, as an unstable one is: the loop
+cannot emulate the contact faithfully. It is a bound of the estimator, measured, not a root
+locus; ``lead`` mode has none (every run valid down to 0.5 x, restitution too high).
 """
 
 from __future__ import annotations
@@ -63,6 +84,7 @@ import numpy as np
 from scipy import signal
 
 from app.config import Config
+from app.control.delay_compensation import FORCE_GAIN_MIN_MASS_RATIO
 from app.control.joint_estimator import (
     MIN_HALF_WIDTH,
     quadratic_acceleration_weights,
@@ -77,6 +99,8 @@ Poly = np.ndarray
 RATIO_GRID = np.geomspace(1e-3, 1e2, 161)
 """Mass ratios m/m_p scanned for the last unstable one [-]."""
 BISECTIONS = 40
+CONTACT_TOLERANCE = 1e-9
+"""Relative slack of the contact bound (a sweep's 2 x m_p lands a rounding below it) [-]."""
 
 
 @dataclass(frozen=True)
@@ -314,16 +338,35 @@ class MassBound:
     payload_mass_kg: float
     """m_p [kg]."""
     model: LoopModel
+    contact_ratio: float = 0.0
+    """Least m / m_p the loop emulates faithfully in contact (module docstring; 0: no
+    contact bound) [-]."""
 
     @property
     def mass_kg(self) -> float:
         """Least stable virtual mass [kg]."""
         return self.ratio * self.payload_mass_kg
 
+    @property
+    def contact_mass_kg(self) -> float:
+        """Least virtual mass the loop emulates faithfully in contact [kg] (0: no bound)."""
+        return self.contact_ratio * self.payload_mass_kg
+
     def reason(self, m_kg: float, axis: int) -> str | None:
-        """Why ``controller.m[axis] = m_kg`` is refused, or None when it is stable."""
+        """Why ``controller.m[axis] = m_kg`` is refused, or None when it is accepted."""
         if m_kg > self.mass_kg:
-            return None
+            if m_kg >= self.contact_mass_kg * (1.0 - CONTACT_TOLERANCE):
+                return None
+            return (
+                f"controller.m[{axis}] = {m_kg:g} kg is too light to emulate in contact: "
+                f"with inertial compensation the force predictor needs m >= "
+                f"{self.contact_mass_kg:.3g} kg ({self.contact_ratio:g} x the payload's "
+                f"{self.payload_mass_kg:.3g} kg); lighter, its contact stiffness is regressed "
+                "on the contact-force estimate, whose acceleration error makes the "
+                "predicted force swing (app.control.mass_stability; "
+                "controller.delay_compensation.mode: lead runs lighter bodies, with the "
+                "loop delay's energy gain)"
+            )
         mdl = self.model
         how = {
             "none": "without inertial compensation",
@@ -343,7 +386,8 @@ class MassBound:
 def mass_bound(cfg: Config, payload_mass_kg: float) -> MassBound:
     """The bound on the translational virtual mass of this configuration."""
     model = LoopModel.from_config(cfg)
-    return MassBound(_kept_ratio_bound(model), payload_mass_kg, model)
+    contact = FORCE_GAIN_MIN_MASS_RATIO if model.scheme == "smoothed" else 0.0
+    return MassBound(_kept_ratio_bound(model), payload_mass_kg, model, contact)
 
 
 @functools.lru_cache(maxsize=64)

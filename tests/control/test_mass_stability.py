@@ -196,6 +196,54 @@ def test_cli_refuses_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "controller.m[0] = 0.7 kg is unstable: the loop needs m >" in capsys.readouterr().err
 
 
+def test_contact_bound_with_the_predictor_and_inertial_compensation() -> None:
+    """With the predictor and inertial compensation a mass below 2 x the payload's, stable
+    in free flight, is refused by the contact bound (its own reason, naming the bound in kg,
+    live too); the sweep's 2 x (a rounding below 2 m_p) is accepted; lead mode and the
+    uncompensated predictor have no contact bound."""
+    from app.experiments.sweep import apply_value
+
+    cfg = _cfg("controller.compensation.inertial=true")
+    m_p = EmulationController.payload_model(cfg).mass_kg
+    bound = mass_bound(cfg, m_p)
+    assert bound.contact_mass_kg == pytest.approx(2.0 * m_p)
+    assert bound.mass_kg < 0.2 * m_p  # free flight alone would take 4.62 kg
+    why = bound.reason(m_p, 2)
+    assert why is not None and why.startswith("controller.m[2] = 4.62 kg is too light")
+    assert "m >= 9.24 kg (2 x the payload's 4.62 kg)" in why
+    assert bound.reason(float(apply_value(cfg, "mass_ratio", 2.0).controller.m[2]), 2) is None
+    with pytest.raises(ConfigError, match=r"controller\.m\[0\] = 4\.62 kg is too light"):
+        EmulationController(apply_value(cfg, "mass_ratio", 1.0))
+    ctl = EmulationController(apply_value(cfg, "mass_ratio", 2.5))
+    p = ctl.params
+    low = AdmittanceParams(m=np.array([8.0, 12.0, 12.0, 0.5, 0.5, 0.5]), K=p.K, C=p.C)
+    with pytest.raises(ControllerError, match=r"controller\.m\[0\] = 8 kg is too light"):
+        ctl.set_params(low)
+    for other in (
+        "controller.delay_compensation.mode=lead",
+        "controller.compensation.inertial=false",
+    ):
+        c = config.load("astro_landing", [other])
+        assert mass_bound(c, m_p).contact_mass_kg == 0.0
+
+
+@pytest.mark.slow
+def test_twice_the_robot_mass_lands_within_5_percent_with_the_realistic_arm() -> None:
+    """m = 2 x the robot's mass, the contact bound, with inertial compensation, the preset's
+    predictor and the realistic arm interface (encoders, 25 Hz servo, drive lag): valid and
+    within 5 % of the reference (measured -2.0 %; before the payload's moment came from B's
+    own acceleration, -74 % and invalid: the body touched down tilted and left spinning)."""
+    from app.experiments.runner import run_experiment
+    from app.experiments.sweep import apply_value
+
+    cfg = apply_value(_cfg("controller.compensation.inertial=true"), "mass_ratio", 2.0)
+    s = run_experiment(cfg).summary
+    assert s.valid, s.invalid
+    e, ref = s.emulation.restitution, s.reference.restitution
+    assert e is not None and ref is not None
+    assert abs(e - ref) / ref <= 0.05
+
+
 @pytest.mark.slow
 def test_half_the_robot_mass_lands_within_5_percent_with_an_ideal_arm() -> None:
     """m = 0.5 x the robot's mass (inertial compensation from the measured acceleration, the

@@ -19,6 +19,9 @@ UNSTABLE = "controller.m=[0.6,0.6,0.6,0.5,0.5,0.5]"
 predictor's same-instant pairing)."""
 INERTIAL = "controller.compensation.inertial=true"
 OFF = "experiment.reference=false"
+LEAD = "controller.delay_compensation.mode=lead"
+"""The preset's predictor refuses a body lighter than 2 x the robot's in contact (the
+contact bound): the light body runs in ``lead`` mode (free-flight bound 0.48 kg)."""
 
 
 def _run(capsys: pytest.CaptureFixture[str], *sets: str) -> tuple[int, str]:
@@ -35,6 +38,9 @@ def test_the_masses_sit_between_the_bound_and_the_floor() -> None:
     cfg = config.load("astro_landing", [INERTIAL, LIGHT])
     bound = mass_bound(cfg, EmulationController.payload_model(cfg).mass_kg).mass_kg
     assert 0.6 < bound < 1.5 < reference_mass_floor_kg(cfg)
+    lead = config.load("astro_landing", [INERTIAL, LIGHT, LEAD])
+    bound_lead = mass_bound(lead, EmulationController.payload_model(lead).mass_kg)
+    assert bound_lead.mass_kg < 1.5 and bound_lead.contact_mass_kg == 0.0
 
 
 def test_with_the_reference_a_light_body_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
@@ -49,9 +55,9 @@ def test_with_the_reference_a_light_body_is_refused(capsys: pytest.CaptureFixtur
 def test_without_the_reference_a_light_body_runs(capsys: pytest.CaptureFixture[str]) -> None:
     """With the reference world off, the same m runs (exit 0) and the session has no
     reference world; its emulated body has the mass asked for."""
-    rc, err = _run(capsys, INERTIAL, LIGHT, OFF)
+    rc, err = _run(capsys, INERTIAL, LIGHT, OFF, LEAD)
     assert rc == 0, err
-    session = Session(config.load("astro_landing", [INERTIAL, LIGHT, OFF]))
+    session = Session(config.load("astro_landing", [INERTIAL, LIGHT, OFF, LEAD]))
     try:
         assert session.reference is None
         assert session.body.mass_kg == pytest.approx(1.5)
@@ -68,3 +74,15 @@ def test_without_the_reference_the_mass_bound_still_refuses(
     assert rc == 2
     assert "controller.m[0] = 0.6 kg is unstable: the loop needs m >" in err
     assert "reference world" not in err
+
+
+def test_without_the_reference_the_contact_bound_refuses_with_the_predictor(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """With the preset's predictor the same light body, stable in free flight, is refused
+    by the contact bound (exit 2): the message names controller.m[0] and the 2 x payload
+    mass it needs."""
+    rc, err = _run(capsys, INERTIAL, LIGHT, OFF)
+    assert rc == 2
+    assert "controller.m[0] = 1.5 kg is too light to emulate in contact" in err
+    assert "m >= 9.24 kg (2 x the payload's 4.62 kg)" in err
