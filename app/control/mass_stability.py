@@ -59,7 +59,7 @@ the measured force (clean: the sensor's 0.0125 N of noise); lighter, the contact
 estimate :math:`F_m + m_p \hat a`, which carries the smoother's acceleration error into the
 stiffness: the encoders' noise (about 0.5 N at h = 5, 40 times the sensor's) and, with exact
 encoders too, its fit over +-h cycles of the contact's fast transients. Its stiffness then
-swings from 0 to 40 times the contact's near the turning point of the compression (measured
+swings from 0 to 45 times the contact's near the turning point of the compression (measured
 on astro_landing at 0.75 x the robot's mass: 0 to 234 kN/m against the contact's 5.1 kN/m
 in series), and the predicted force with it. Measured with inertial compensation
 (restitution against the reference, ``mgemu sweep astro_landing --key mass_ratio``): with
@@ -71,6 +71,11 @@ at 0.75 and 0.5 x; with the ideal one (exact encoders, no drive lag) -7.6 % and 
 mass below the contact bound is refused with the reason, as an unstable one is: the loop
 cannot emulate the contact faithfully. It is a bound of the estimator, measured, not a root
 locus; ``lead`` mode has none (every run valid down to 0.5 x, restitution too high).
+Tried on the realistic interface and not better below 2 x (0.75-1.5 x): a regression window
+of 10 or 20 cycles (erratic, -75 % to +18 %; all too high, +18 % to +124 %), the stiffness
+held while the window moves slower than 0.02 m/s (-3 % to +57 %, a fault at 0.5 x), capped
+at 15 kN/m (valid, +79 % and +167 %: the delay's energy gain comes back), the measured
+force's gain from 1.05 m_p on (-29 % at 1.5 x, faults below).
 """
 
 from __future__ import annotations
