@@ -58,7 +58,10 @@ regressed over the last few samples. For an emulated body of at least
 the measured force (clean: the sensor's 0.0125 N of noise); lighter, the contact-force
 estimate :math:`F_m + m_p \hat a`, which carries the smoother's acceleration error into the
 stiffness: the encoders' noise (about 0.5 N at h = 5, 40 times the sensor's) and, with exact
-encoders too, its fit over +-h cycles of the contact's fast transients. Its stiffness then
+encoders too, its fit over +-h cycles of the contact's fast transients. This is physical:
+with the arm tracking, the sensor reads :math:`F_m = F_c\,(1 - m_p/M)`, nothing of the
+contact at :math:`M = m_p` and its opposite below, so the contact force is then only in the
+arm's acceleration, which the encoders give smoothed over +-h cycles. Its stiffness then
 swings from 0 to 45 times the contact's near the turning point of the compression (measured
 on astro_landing at 0.75 x the robot's mass: 0 to 234 kN/m against the contact's 5.1 kN/m
 in series), and the predicted force with it. Measured with inertial compensation
