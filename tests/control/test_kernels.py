@@ -147,7 +147,7 @@ def _ik_rtol(J: np.ndarray, sigma_min: float, lam0_sq: float) -> float:
 
 def _same_ik(got: IKResult, ref: IKResult, J: np.ndarray, lam0_sq: float):
     """Equal to 1e-12, joint velocities normwise (a linear solve's error scales with the
-    largest component, not each one) within :func:`_ik_rtol`. sigma_min is compared as
+    largest component, not each one) and their velocity-limit scale within :func:`_ik_rtol`. sigma_min is compared as
     sigma_min^2, the eigenvalue both compute: at a singular pose (joints removed at their
     limits) it is rounding noise, ~1e-19, and its square root differs (3e-10 against 0)
     though the solutions agree; for the same reason the reasons' printout of it is compared
@@ -155,7 +155,9 @@ def _same_ik(got: IKResult, ref: IKResult, J: np.ndarray, lam0_sq: float):
     rtol = _ik_rtol(J, ref.sigma_min, lam0_sq)
     err = float(np.max(np.abs(np.asarray(got.qd) - np.asarray(ref.qd))))
     assert err <= rtol * max(1.0, float(np.max(np.abs(ref.qd)))), (err, rtol, got.qd, ref.qd)
-    assert got.scale == pytest.approx(ref.scale, rel=1e-12, abs=1e-12)
+    # the velocity scale, 1 / max_i |qd_i| / qd_max_i of the unscaled solve, carries its
+    # relative error (seed 5479644: 1.4e-12 apart where rtol is 6.9e-11)
+    assert got.scale == pytest.approx(ref.scale, rel=rtol, abs=1e-12)
     assert got.sigma_min**2 == pytest.approx(ref.sigma_min**2, rel=1e-12, abs=1e-12)
     assert (got.limited, got.in_workspace) == (ref.limited, ref.in_workspace)
     if ref.sigma_min**2 > 1e-12:
@@ -167,6 +169,7 @@ def _same_ik(got: IKResult, ref: IKResult, J: np.ndarray, lam0_sq: float):
 @SETTINGS
 @given(seed=seeds, spread=st.sampled_from([0.3, 1.0, 1.2]), fast=st.booleans())
 @example(seed=8647907, spread=1.2, fast=True)  # singular, scaled: 3.5e-12 apart (_ik_rtol)
+@example(seed=5479644, spread=1.2, fast=False)  # scaled near a singularity: scale 1.4e-12 apart
 def test_tracking_and_ik_match_reference(ctl, seed, spread, fast):
     """Stage 3 compiled: the tracking twist and the IK solution (joint velocities, scale,
     sigma_min, the reasons: limit margins, singularity, velocity and position limits)
