@@ -64,15 +64,27 @@ light virtual mass with inertial compensation, the gain would amplify the sensor
 
 An axis counts as in contact only while the measured force exceeds the threshold too, so an
 acceleration estimate's noise never turns into a (clipped, hence braking) stiffness. The
-inertial force is removed only where the measured force exceeds the sensor's noise floor
-(:func:`predictor_noise_floor_N`, 6 sigma): a force within the noise holds no inertial force
-worth removing, and :math:`m_p \hat a_B` there is only the estimate's error, or, where the
-sensor does not see the arm's accelerations (the fake Net F/T reports the payload's weight
-alone), a push with the arm (measured on the fake rig: the arm jerking 0.6 m/s^2 rms as the
-engine ran behind real time in bursts changed the free-flying body's 0.13 m/s by up to
-0.011 m/s in 0.25 s; at 2.4 m/s^2 rms, while the smoother timed B's positions by their
-receive time instead of the arm's clock, ``ArmState.t_sample_s``, it slowed it by 0.02 to
-0.19 m/s, reversing it once). This is
+inertial force is removed only on an axis where the sensor senses a force
+(:meth:`ForcePredictor.sensed`): the sample exceeds the sensor's noise floor
+(:func:`predictor_noise_floor_N`, 6 sigma), or the mean of the samples over the last
+:data:`NOISE_WINDOW_S` exceeds that mean's own noise floor (6 sigma / sqrt(n)). A sensor
+that senses nothing holds no inertial force worth removing: :math:`m_p \hat a_B` there is
+only the estimate's error, or, where the sensor does not see the arm's accelerations (the
+fake Net F/T reports the payload's weight alone), a push with the arm (measured on the fake
+rig: the arm jerking 0.6 m/s^2 rms as the engine ran behind real time in bursts changed the
+free-flying body's 0.13 m/s by up to 0.011 m/s in 0.25 s; at 2.4 m/s^2 rms, while the
+smoother timed B's positions by their receive time instead of the arm's clock,
+``ArmState.t_sample_s``, it slowed it by 0.02 to 0.19 m/s, reversing it once). The decision
+must not rest on the sample alone: a real sample holds the very inertial force
+:math:`-m_p a_B` being removed, so a per-sample gate on a weak force selects the samples by
+the arm's acceleration of the instant and rectifies it into a steady push. Measured on the
+``soft_landing`` plan (after the crouch the limbs' reaction 0.04 N, below the 0.075 N floor,
+the arm's jitter :math:`m_p \hat a_B` 0.4 N rms): the per-sample gate was open 13 % of the
+time and added -11 mN s before touchdown, and the touchdown moved by -13 .. +37 ms as the
+crouch's start moved by -13 .. +30 ms (the link's jitter; the free-floating reference: 0 ms).
+The 0.1 s mean (long against the arm's 25 Hz servo, so whether an axis senses does not
+depend on one instant's acceleration) senses that steady 0.04 N (its floor 7.5 mN) and
+never the fake sensor's noise: the touchdown moves by 1 ms. This is
 force prediction from an estimated contact stiffness as in HIL contact simulators
 (K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid simulator", Advanced
 Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.). Splitting off the payload
@@ -238,6 +250,12 @@ NOISE_FLOOR_SIGMAS = 6.0
 """A measured force within this many of the sensor's noise sigmas counts as no force [-]."""
 
 
+NOISE_WINDOW_S = 0.1
+"""Span of the samples whose mean decides whether the sensor senses a weak force [s]
+(:meth:`ForcePredictor.sensed`): long against the arm's servo period (25 Hz), so the
+decision does not follow the inertial force of one instant."""
+
+
 def predictor_noise_floor_N(cfg: Config) -> float:
     """The force predictor's noise floor [N]: :data:`NOISE_FLOOR_SIGMAS` times the sensor's
     largest force noise sigma (``sensor.noise_std``; 6 sigma: about 2e-9 of the samples
@@ -259,6 +277,7 @@ class ForcePredictor:
         accel_age_steps: int | None = None,
         body_mass_kg: float | None = None,
         noise_floor_N: float = 0.0,
+        noise_window_s: float = NOISE_WINDOW_S,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
@@ -275,13 +294,17 @@ class ForcePredictor:
         M >= 2 m_p the stiffness is regressed on the measured force (:attr:`force_gain`);
         None or lighter: on the contact-force estimate itself.
         noise_floor_N: the payload's inertial force is removed on an axis only while the
-        measured force exceeds this [N] (:func:`predictor_noise_floor_N`): a force the sensor cannot
-        tell from its noise holds no inertial force worth removing, and removing
-        :math:`m_p \\hat a` there adds only the acceleration estimate's error (an arm
-        whose accelerations the sensor does not see, e.g. the fake rig's, would push the
-        virtual body with it)."""
+        measured force, or its mean over ``noise_window_s``, exceeds this [N] (the mean's
+        floor this over sqrt(n): :meth:`sensed`; :func:`predictor_noise_floor_N`): a force
+        the sensor cannot tell from its noise holds no inertial force worth removing, and
+        removing :math:`m_p \\hat a` there adds only the acceleration estimate's error (an
+        arm whose accelerations the sensor does not see, e.g. the fake rig's, would push
+        the virtual body with it). noise_window_s: span of that mean [s] (>= dt; one
+        sample: the gate of the sample alone)."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        if not (noise_window_s >= dt and math.isfinite(noise_window_s)):
+            raise ValueError(f"noise_window_s must be >= dt = {dt} s, got {noise_window_s!r}")
         if sensor_delay_steps < 0 or window < 2 or (accel_age_steps or 0) < 0:
             raise ValueError(
                 "sensor_delay_steps >= 0, window >= 2 and accel_age_steps >= 0 needed, "
@@ -314,13 +337,40 @@ class ForcePredictor:
         self._fm: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._x: deque[tuple[float, float, float]] = deque(maxlen=window)
         self._v_prev: tuple[float, float, float] | None = None
+        self._noise: deque[tuple[float, float, float]] = deque(
+            maxlen=max(1, round(noise_window_s / dt))
+        )
+        self._noise_sum = [0.0, 0.0, 0.0]
+        """Sum of the measured forces in ``_noise`` per axis [N]."""
 
     def reset(self) -> None:
         """Forget the history (emulation starts; the first cycles pass the wrench through)."""
-        for d in (self._f, self._a, self._p, self._fc, self._fm, self._x):
+        for d in (self._f, self._a, self._p, self._fc, self._fm, self._x, self._noise):
             d.clear()
+        self._noise_sum = [0.0, 0.0, 0.0]
         self._v_prev = None
         self.k_N_m = (0.0, 0.0, 0.0)
+
+    def sensed(self, f: Sequence[float]) -> tuple[bool, bool, bool]:
+        r"""Whether the sensor senses a force on each translational axis at the measured
+        force f [N], the newest sample of the noise window (added here, once per sample):
+        :math:`|f| > F_{floor}` or :math:`|\bar f| > F_{floor}/\sqrt{n}` over the window's
+        n samples (the same 6 sigma for the mean of n independent samples)."""
+        w, total = self._noise, self._noise_sum
+        if len(w) == w.maxlen:
+            old = w[0]
+            for i in range(3):
+                total[i] -= old[i]
+        w.append((f[0], f[1], f[2]))
+        for i in range(3):
+            total[i] += f[i]
+        floor = self.noise_floor_N
+        floor_sum = floor * math.sqrt(len(w))  # |sum| > n floor / sqrt(n)
+        return (
+            abs(f[0]) > floor or abs(total[0]) > floor_sum,
+            abs(f[1]) > floor or abs(total[1]) > floor_sum,
+            abs(f[2]) > floor or abs(total[2]) > floor_sum,
+        )
 
     def _stiffness(self, axis: int) -> float:
         """k = -g cov(F_m, x) / var(x) over the window (g = :attr:`force_gain`; without it
@@ -348,12 +398,14 @@ class ForcePredictor:
         inv = 1.0 / self.dt
         return ((v[0] - pv[0]) * inv, (v[1] - pv[1]) * inv, (v[2] - pv[2]) * inv)
 
-    def _contact_force(self, f: Sequence[float], a: Sequence[float]) -> tuple[float, float, float]:
-        """F_c = F_m + m_p a on the axes where the measured force exceeds the sensor's
-        noise floor; F_m itself elsewhere (no force sensed: no inertial force to remove)."""
-        floor, mp = self.noise_floor_N, self.m_p
+    def _contact_force(
+        self, f: Sequence[float], a: Sequence[float], sensed: Sequence[bool]
+    ) -> tuple[float, float, float]:
+        """F_c = F_m + m_p a on the axes where the sensor senses a force (:meth:`sensed`);
+        F_m itself elsewhere (no force sensed: no inertial force to remove)."""
+        mp = self.m_p
         return tuple(  # type: ignore[return-value]
-            f[i] + mp * a[i] if abs(f[i]) > floor else f[i] for i in range(3)
+            f[i] + mp * a[i] if sensed[i] else f[i] for i in range(3)
         )
 
     def step(
@@ -380,9 +432,11 @@ class ForcePredictor:
         self._a.append(a)
         self._p.append((float(p_tip_W[0]), float(p_tip_W[1]), float(p_tip_W[2])))
         if len(self._p) <= self.pairing_steps:  # not yet a paired instant: pass through
-            return np.array((*self._contact_force(f, a), *f[3:6]))
+            floor = self.noise_floor_N  # (the window starts with the first paired sample)
+            alone = (abs(f[0]) > floor, abs(f[1]) > floor, abs(f[2]) > floor)
+            return np.array((*self._contact_force(f, a, alone), *f[3:6]))
         fo, ao, xo = self._f[0], self._a[0], self._p[0]  # all of the pairing instant
-        fc = self._contact_force(fo, ao)
+        fc = self._contact_force(fo, ao, self.sensed(fo))
         self._fc.append(fc)
         self._fm.append(fo)
         self._x.append(xo)
