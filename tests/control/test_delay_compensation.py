@@ -231,6 +231,64 @@ def test_arm_accelerations_the_sensor_does_not_see_do_not_push_free_flight() -> 
     assert _unsensed_arm_impulse_Ns(0.0) == pytest.approx(-4.62 * 0.03, rel=0.05)
 
 
+def _weak_force_impulse_error_Ns(noise_window_s: float, seed: int) -> tuple[float, float]:
+    """Impulse error [N s] of the predicted contact force over 2 s of a weak steady force
+    (0.04 N, below the 0.075 N floor: a limb's reaction after a crouch) on a sensor that
+    does see the arm's accelerations (the sample holds -m_p a, a 0.01 m/s^2 rms in 5-cycle
+    jerks, the predictor given that exact acceleration of the sample's instant), and the
+    error the sensor's noise alone gives (one sigma) [N s]."""
+    m_p, dt, d, h, n, f0 = 4.62, 1e-3, 1, 5, 2000, 0.04
+    pred = ForcePredictor(
+        dt, m_p, d, accel_age_steps=h, body_mass_kg=14.62, noise_floor_N=0.075,
+        noise_window_s=noise_window_s,
+    )  # fmt: skip
+    rng = np.random.default_rng(seed)
+    a_z = np.repeat(0.01 * rng.standard_normal(n // 5), 5)
+    f_z = f0 - m_p * a_z + 0.0125 * rng.standard_normal(n)  # f_z[k]: the sample given at k
+    error, m = 0.0, 0
+    for k in range(n):
+        x = (0.0, 0.0, -0.03 * k * dt)
+        a = a_z[k - (h - d)] if k >= h - d else 0.0  # h old: the sample's own instant
+        out = pred.step(np.r_[0.0, 0.0, f_z[k], 0.0, 0.0, 0.0], (0.0, 0.0, -0.03), x, x,
+                        (0.0, 0.0, a))  # fmt: skip
+        if k >= h + 10:  # paired from here
+            error += (out[2] - f0) * dt
+            m += 1
+    return error, 0.0125 * np.sqrt(m) * dt
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_a_weak_force_keeps_its_inertial_force_removed_whatever_the_arm_does(seed: int) -> None:
+    """Whether the sensor senses a force is decided on the sample or the mean of the last
+    0.1 s: the 0.04 N is sensed throughout, every sample's -m_p a is removed, the predicted
+    force is 0.04 N plus the sensor's noise (within 3 sigma of its impulse). A gate on the
+    sample alone (a one-cycle window) opens on the samples whose arm acceleration pushes the
+    force past the floor: it rectifies the acceleration into a steady push (measured
+    -16 .. -26 mN s over these 2 s; the soft landing's touchdown moved with the crouch's
+    start by -13 .. +37 ms)."""
+    error, sigma = _weak_force_impulse_error_Ns(0.1, seed)
+    assert abs(error) < 3.0 * sigma, (error, sigma)
+    error_1, _ = _weak_force_impulse_error_Ns(1e-3, seed)
+    assert error_1 < -20.0 * sigma  # -10 mN s and more
+
+
+def test_the_mean_of_the_window_senses_a_force_below_the_floor_of_one_sample() -> None:
+    """sensed(): a steady force f = 1.01 floor / sqrt(n) is sensed from the k-th sample on
+    that makes k f > floor sqrt(k) (k > n / 1.01^2: 99 of the window's 100), 0.99 of it
+    never; a sample above the floor is sensed at once."""
+    dt, floor, n = 1e-3, 0.075, 100
+    for scale, first in ((1.01, 99), (0.99, None)):
+        pred = ForcePredictor(dt, 4.62, 1, noise_floor_N=floor, noise_window_s=n * dt)
+        f = scale * floor / np.sqrt(n)
+        seen = [pred.sensed((f, -f, 0.0)) for _ in range(3 * n)]
+        k = [i + 1 for i, s in enumerate(seen) if s[0]]
+        assert (k[0] if k else None) == first
+        assert seen[-1] == (first is not None, first is not None, False)
+        assert len(k) == (0 if first is None else 3 * n - first + 1)  # and on, steadily
+    pred = ForcePredictor(dt, 4.62, 1, noise_floor_N=floor)
+    assert pred.sensed((0.0, 0.0, 1.01 * floor)) == (False, False, True)
+
+
 def test_predictor_bad_arguments_are_refused() -> None:
     """A negative delay or a one-sample window is refused with the allowed range."""
     with pytest.raises(ValueError, match="window >= 2"):
@@ -239,6 +297,8 @@ def test_predictor_bad_arguments_are_refused() -> None:
         ForcePredictor(1e-3, 1.0, -1)
     with pytest.raises(ValueError, match="accel_age_steps >= 0"):
         ForcePredictor(1e-3, 1.0, 5, accel_age_steps=-1)
+    with pytest.raises(ValueError, match="noise_window_s must be >= dt"):
+        ForcePredictor(1e-3, 1.0, 5, noise_window_s=0.0)
 
 
 def test_tip_velocity_matches_finite_differences_of_the_point() -> None:

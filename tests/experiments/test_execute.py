@@ -9,13 +9,14 @@ from pathlib import Path
 
 import msgspec
 import pytest
+import yaml
 
-from app import config
+from app import config, safe_yaml
 from app.analysis.report import write_report
 from app.cli import NO_GO_EXIT, main
 from app.engine.plan_run import PlanOutcome
 from app.experiments.execute import NoGo, execute_plan
-from app.experiments.plans import load_plan
+from app.experiments.plans import load_plan, plan_from_data, plan_path
 from app.experiments.preview import preview_plan
 from app.recording import channels as ch
 from app.recording.reader import read_log
@@ -136,3 +137,34 @@ def test_the_outcome_is_json() -> None:
     )
     back = msgspec.json.decode(msgspec.json.encode(out), type=PlanOutcome)
     assert back == out and math.isfinite(back.link["delay_s"])
+
+
+def test_the_asteroid_links_jitter_moves_the_soft_landing_as_little_as_the_physics() -> None:
+    """The shipped soft landing, cut to 2.5 s (touchdown ~1.53 s, lift-off ~1.69 s), over the
+    asteroid link (2 s + U(0, 0.05) s, seed 0): the crouch starts 13 ms early. The
+    free-floating reference lands at the same cycle whether the crouch starts on time or
+    13 ms late (the physics does not move). The execution stays within 5 ms and 1 % of
+    its own emulation preview (the force predictor's per-sample noise gate made it
+    +18 ms, 1.4 %: app.control.delay_compensation) and within 20 ms and 5 % of the
+    reference."""
+    data = safe_yaml.read_file(plan_path("soft_landing"))
+    data["horizon_s"] = 2.5
+    data["steps"][1]["hold_s"] = 2.1
+    plan = plan_from_data(data, CFG, "soft_landing (2.5 s)")
+    late_steps = [{"hold_s": 0.013}, data["steps"][0], {"hold_s": 2.087}]
+    late = plan_from_data({**data, "steps": late_steps}, CFG)
+    pv = preview_plan(plan, CFG)
+    td_ref = pv.predicted["reference"].events.touchdown_s
+    assert td_ref is not None
+    assert preview_plan(late, CFG, emulation=False).predicted["reference"].events == (
+        pv.predicted["reference"].events
+    )
+    cfg = config.with_values(CFG, {"link.preset": "asteroid"})
+    res, _, _ = execute_plan(plan, yaml.safe_dump(data), cfg, None, pv)
+    assert res.status == "completed"
+    assert res.step_start_delay_s[0] == pytest.approx(-0.013, abs=1e-9)
+    own, ref = res.comparison["emulation"], res.comparison["reference"]
+    assert own.touchdown.error_s is not None and abs(own.touchdown.error_s) <= 0.005
+    assert own.velocity_after_touchdown.relative_error <= 0.01
+    assert ref.touchdown.error_s is not None and abs(ref.touchdown.error_s) <= 0.020
+    assert ref.velocity_after_touchdown.relative_error <= 0.05
