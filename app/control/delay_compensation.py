@@ -58,7 +58,8 @@ a push against the motion, and the h + t_a of travel multiplies it. Measured on 
 ``soft_landing`` plan (limbs crouching in free flight, their reaction on the sensor
 0.5-1 N, above the contact threshold): that regression pushed 47 mN s against the fall over
 the 0.4 s crouch (3.2 mm/s on the 14.6 kg body; touchdown +99 ms late against the
-free-floating reference), the measured force's 8.8 mN s (+10 ms). (With ``M < 2 m_p``, a
+free-floating reference), the measured force's 7.0 mN s (+6 ms, with the noise floor
+below). (With ``M < 2 m_p``, a
 light virtual mass with inertial compensation, the gain would amplify the sensor's noise:
 :math:`F_c` is regressed there.)
 
@@ -84,7 +85,9 @@ time and added -11 mN s before touchdown, and the touchdown moved by -13 .. +37 
 crouch's start moved by -13 .. +30 ms (the link's jitter; the free-floating reference: 0 ms).
 The 0.1 s mean (long against the arm's 25 Hz servo, so whether an axis senses does not
 depend on one instant's acceleration) senses that steady 0.04 N (its floor 7.5 mN) and
-never the fake sensor's noise: the touchdown moves by 1 ms. This is
+never the fake sensor's noise: the touchdown moves 0 .. +11 ms for the crouch's start
+moved by 13 ms either way (+4 ms on the asteroid link's -13 ms), what is left being the
+stiffness's clip at 0 through the crouch (above). This is
 force prediction from an estimated contact stiffness as in HIL contact simulators
 (K. Osaki, A. Konno, M. Uchiyama, "Delay time compensation for a hybrid simulator", Advanced
 Robotics 24(8-9), 2010; DLR EPOS contact dynamics, T. Boge et al.). Splitting off the payload
