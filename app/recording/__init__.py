@@ -6,8 +6,10 @@
 - :class:`SessionLog` / :func:`read_log` (reader.py): config, events, parameters, per-topic
   arrays and :meth:`SessionLog.cycles` (the CycleRecord fields as arrays).
 - :func:`export_csv` (export.py): one CSV per topic, column names with units.
-- Topics: channels.py; schemas: proto.py; message layout: messages.py (wire.py writes
-  the protobuf bytes); decoding of every log version: decode.py.
+- Topics: channels.py; schemas and the log's precision: proto.py; message layout:
+  messages.py (wire.py writes the protobuf bytes; cycle_encoder.py writes a cycle's
+  messages from per-layout templates, byte-identical); decoding of every log version:
+  decode.py.
 - :class:`LiveSpec` (live.py): also stream the log's messages to the Foxglove app
   (foxglove-sdk WebSocket server in the recorder process).
 """

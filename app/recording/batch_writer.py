@@ -4,7 +4,8 @@
 serialization through a record builder, the index and statistics updates); a cycle has
 8-10 messages. :meth:`BatchWriter.add_batch` writes the same Message records (same bytes,
 tests/recording/test_batch_writer.py) into the same chunk, index and statistics with one
-struct.pack per message and one buffer write. It uses the Writer's chunk builder and
+struct.pack per message and one buffer write (and their message indexes with one
+struct.pack each). It uses the Writer's chunk builder and
 statistics, which are private to mcap's Writer (``mcap>=1.6,<2`` in pyproject.toml).
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 import struct
 from typing import Any
 
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
@@ -21,6 +23,19 @@ _MESSAGE = struct.Struct("<BQHIQQ")
 """Message record head: opcode, record length, channel id, sequence, log and publish time."""
 _BODY = _MESSAGE.size - 9
 """Bytes of a Message record after its opcode and length, before its data."""
+
+
+class _MessageIndex(MessageIndex):
+    """A MessageIndex whose entries are written with one struct.pack (same bytes as
+    ``MessageIndex.write``, which makes two calls per entry)."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        n = len(self.records)
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(n * 16)
+        stream.write(struct.pack(f"<{2 * n}Q", *(x for entry in self.records for x in entry)))
+        stream.finish_record()
 
 
 class BatchWriter(Writer):
@@ -56,7 +71,7 @@ class BatchWriter(Writer):
             parts.append(data)
             index = indices.get(cid)
             if index is None:
-                index = indices[cid] = MessageIndex(channel_id=cid, records=[])
+                index = indices[cid] = _MessageIndex(channel_id=cid, records=[])
             index.records.append((log_time, pos))
             pos += _MESSAGE.size + len(data)
             counts[cid] += 1

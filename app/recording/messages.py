@@ -12,6 +12,12 @@ along F's z with F's orientation; B is ``robot.mount_length_m`` further, turned 
 R_F_B = Rx(pi) (the same chain as app/model/mount.py). So
 
     T_W_F = T_W_B T_B_F,  p_B_F = (0, 0, h_S + l_mount),  q_B_F = Rx(pi) = (0, 1, 0, 0).
+
+Precision (the log's, see app.recording.proto): times are exact (``t_s`` float64, log
+time int64 ns); every measured or simulated quantity is stored at float32 precision
+(relative error <= 2**-24 = 6e-8): in mgemu's own messages as ``float`` fields, in
+Foxglove's double fields (joint states, transforms) as doubles rounded to float32, whose
+zero low mantissa bits zstd compresses. Controller ``extra`` values stay float64.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ import numpy as np
 
 from app.config import Config
 from app.errors import RecordingError
-from app.maths.rotations import quat_mul, quat_to_matrix
+from app.maths.rotations import quat_normalize
 from app.recording import channels as ch
 from app.recording import proto, wire
 from app.recording.codec import encode
@@ -134,15 +140,17 @@ _K_QX, _K_QY, _K_QZ, _K_QW = (_Q[a] << 3 | wire.I64 for a in "xyzw")
 
 
 def _pose(p: Any, q_wxyz: Any) -> bytes:
-    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform."""
+    """translation (27 bytes) and rotation (36 bytes) fields of a FrameTransform (values
+    taken as they are: round them with wire.as_float32 first, see the module docstring)."""
     return _POSE.pack(
         _K_T, 27, _K_X, p[0], _K_Y, p[1], _K_Z, p[2],
         _K_R, 36, _K_QX, q_wxyz[1], _K_QY, q_wxyz[2], _K_QZ, q_wxyz[3], _K_QW, q_wxyz[0],
     )  # fmt: skip
 
 
-def _tf(ts: bytes, parent: str, child: str, p: Any, q_wxyz: Any) -> bytes:
-    return wire.length_delimited(_FTS, ts + _frames(parent, child) + _pose(p, q_wxyz))
+def _tf(ts: bytes, parent: str, child: str, pose: list[float]) -> bytes:
+    """A FrameTransform of pose (x, y, z, qw, qx, qy, qz) [m]."""
+    return wire.length_delimited(_FTS, ts + _frames(parent, child) + _pose(pose, pose[3:]))
 
 
 _RX_PI = (0.0, 1.0, 0.0, 0.0)
@@ -153,7 +161,9 @@ _IDENT = (1.0, 0.0, 0.0, 0.0)
 def _fixed_tfs(mount: MountChain) -> tuple[bytes, bytes, bytes]:
     """The bodies (after the timestamp) of the chain's fixed transforms: world -> arm_base,
     flange -> sensor, sensor -> astro_base (encoded once per mount)."""
-    h, hs, lm = mount.base_height_m, mount.sensor_height_m, mount.mount_length_m
+    h, hs, lm = wire.as_float32(
+        (mount.base_height_m, mount.sensor_height_m, mount.mount_length_m)
+    ).tolist()
     return (
         _frames(ch.FRAME_WORLD, ch.FRAME_ARM_BASE) + _pose((0.0, 0.0, h), _IDENT),
         _frames(ch.FRAME_FLANGE, ch.FRAME_SENSOR) + _pose((0.0, 0.0, hs), _IDENT),
@@ -161,29 +171,53 @@ def _fixed_tfs(mount: MountChain) -> tuple[bytes, bytes, bytes]:
     )
 
 
+def tf_bodies(rec: CycleRecord) -> tuple[str, ...]:
+    """The frames of rec's bodies on /tf (truth/astro_base, reference/astro_base when present)."""
+    return tuple(
+        frame
+        for frame, body in (
+            (ch.FRAME_TRUTH_ROBOT, rec.truth),
+            (ch.FRAME_REFERENCE_ROBOT, rec.reference),
+        )
+        if body is not None
+    )
+
+
+def tf_poses(rec: CycleRecord, mount: MountChain) -> np.ndarray:
+    """The changing poses of /tf, rounded to float32: arm_base -> flange, then world -> each
+    of tf_bodies(rec), each (x, y, z, qw, qx, qy, qz) [m]."""
+    px, py, pz = np.asarray(rec.p_tip_W, dtype=float).tolist()
+    qw, qx, qy, qz = np.asarray(rec.quat_W_tip, dtype=float).tolist()
+    w, x, y, z = quat_normalize((qw, qx, qy, qz)).tolist()
+    l_BF = mount.sensor_height_m + mount.mount_length_m
+    # R_W_B (0, 0, l_BF): column z of quat_to_matrix(q_W_B), scaled
+    d = (2 * (x * z + w * y) * l_BF, 2 * (y * z - w * x) * l_BF, (1 - 2 * (x * x + y * y)) * l_BF)
+    q_W_F = (-qx, qw, qz, -qy)  # quat_mul(q_W_B, Rx(pi) = (0, 1, 0, 0)), written out
+    p_A_F = (px + d[0], py + d[1], pz + d[2] - mount.base_height_m)
+    bodies = [b for b in (rec.truth, rec.reference) if b is not None]
+    poses: list[Any] = [p_A_F, q_W_F, *(a for b in bodies for a in (b.p_B_W, b.quat_W_B))]
+    return wire.as_float32(np.concatenate(poses, axis=None))
+
+
 def tf_message(rec: CycleRecord, ts: bytes, mount: MountChain) -> bytes:
     """foxglove.FrameTransforms: world -> arm_base -> flange -> sensor -> astro_base, plus
     world -> truth/astro_base and world -> reference/astro_base when present."""
-    p_W_B, q_W_B = rec.p_tip_W, rec.quat_W_tip
-    l_BF = mount.sensor_height_m + mount.mount_length_m
-    d = quat_to_matrix(q_W_B)[:, 2] * l_BF  # R_W_B (0, 0, l_BF)
-    q_W_F = quat_mul(q_W_B, _RX_PI)
-    p_A_F = (p_W_B[0] + d[0], p_W_B[1] + d[1], p_W_B[2] + d[2] - mount.base_height_m)
+    v = tf_poses(rec, mount).tolist()
     arm_base, sensor, robot = _fixed_tfs(mount)
     ld = wire.length_delimited
     out = [
         ld(_FTS, ts + arm_base),
-        _tf(ts, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE, p_A_F, q_W_F),
+        _tf(ts, ch.FRAME_ARM_BASE, ch.FRAME_FLANGE, v[0:7]),
         ld(_FTS, ts + sensor),
         ld(_FTS, ts + robot),
     ]
-    for body, frame in (
-        (rec.truth, ch.FRAME_TRUTH_ROBOT),
-        (rec.reference, ch.FRAME_REFERENCE_ROBOT),
-    ):
-        if body is not None:
-            out.append(_tf(ts, ch.FRAME_WORLD, frame, body.p_B_W, body.quat_W_B))
+    for k, frame in enumerate(tf_bodies(rec), 1):
+        out.append(_tf(ts, ch.FRAME_WORLD, frame, v[7 * k : 7 * k + 7]))
     return b"".join(out)
+
+
+POSE_OFFSETS = tuple(struct.calcsize("<" + _POSE.format[1:k]) for k in (4, 6, 8, 18, 12, 14, 16))
+"""Byte offsets in _pose's 63 bytes of x, y, z, qw, qx, qy, qz (the doubles of _POSE)."""
 
 
 class _JointsTemplate:
@@ -210,7 +244,7 @@ class _JointsTemplate:
 
     def fill(self, values: list[Any]) -> bytes:
         v = values[0] if self.n_fields == 1 else np.concatenate(values)
-        self.buf[self.idx] = np.ascontiguousarray(v, dtype="<f8").view(np.uint8).ravel()
+        self.buf[self.idx] = wire.as_float32(v).view(np.uint8).ravel()
         return self.buf.tobytes()
 
 
@@ -260,7 +294,7 @@ def limb_joint_states(body: BodyTruth, ts: bytes) -> bytes:
 
 def body_truth(body: BodyTruth, ts: bytes, t_s: float) -> bytes:
     """mgemu.BodyTruth."""
-    p = wire.packed_doubles
+    p = wire.packed_floats
     return b"".join(
         (
             ts,
@@ -277,7 +311,7 @@ def body_truth(body: BodyTruth, ts: bytes, t_s: float) -> bytes:
 def _contact_set(body: BodyTruth) -> bytes:
     f = np.reshape(body.foot_force_W, (-1, 3))
     flags = np.any(f != 0.0, axis=1).tolist()
-    return wire.packed_doubles(_CSET["foot_force_W"], f) + wire.packed_bools(
+    return wire.packed_floats(_CSET["foot_force_W"], f) + wire.packed_bools(
         _CSET["in_contact"], flags
     )
 
@@ -307,7 +341,7 @@ def _extra(extra: dict[str, float]) -> bytes:
 
 def controller_state(rec: CycleRecord, ts: bytes) -> bytes:
     """mgemu.ControllerState."""
-    p = wire.packed_doubles
+    p = wire.packed_floats
     return b"".join(
         (
             ts,
@@ -318,10 +352,17 @@ def controller_state(rec: CycleRecord, ts: bytes) -> bytes:
             p(_CS["qd_cmd_rad_s"], rec.qd_cmd_rad_s),
             p(_CS["p_tip_W"], rec.p_tip_W),
             p(_CS["quat_W_tip"], rec.quat_W_tip),
-            wire.string(_CS["safety_state"], rec.safety_state),
-            wire.string(_CS["safety_reason"], rec.safety_reason),
-            _extra(rec.extra),
+            controller_suffix(rec),
         )
+    )
+
+
+def controller_suffix(rec: CycleRecord) -> bytes:
+    """The last fields of mgemu.ControllerState: safety state and reason, ``extra``."""
+    return (
+        wire.string(_CS["safety_state"], rec.safety_state)
+        + wire.string(_CS["safety_reason"], rec.safety_reason)
+        + _extra(rec.extra)
     )
 
 
@@ -334,9 +375,9 @@ def cycle_messages(
     if "/controller/state" not in skip:
         out.append(("/controller/state", controller_state(rec, ts)))
     if "/wrench/raw" not in skip:
-        out.append(("/wrench/raw", ts + _t(t) + wire.packed_doubles(_WR, rec.wrench_raw_S)))
+        out.append(("/wrench/raw", ts + _t(t) + wire.packed_floats(_WR, rec.wrench_raw_S)))
     if "/wrench/compensated" not in skip:
-        msg = ts + _t(t) + wire.packed_doubles(_WC, rec.wrench_comp_B_W)
+        msg = ts + _t(t) + wire.packed_floats(_WC, rec.wrench_comp_B_W)
         out.append(("/wrench/compensated", msg))
     if "/arm/joint_states" not in skip:
         out.append(("/arm/joint_states", arm_joint_states(rec, ts)))

@@ -8,6 +8,17 @@ and built into one proto3 file ``mgemu/messages.proto``, package ``mgemu``; each
 record carries that file and google/protobuf/timestamp.proto, so Foxglove and any
 protobuf reader decode every channel from the file alone.
 
+Precision: times are float64 (``t_s``) or integers (``timestamp``); the measured and
+simulated quantities of the per-cycle messages (wrenches, controller state, contacts,
+body truth) are ``float`` (float32, relative precision 6e-8), far finer than what they
+resolve: the F/T sensor's counts (~1e-3 of its range), encoder angles quantized to
+~6e-6 rad, and the simulation's own integration and contact-solver error (1 ms steps).
+Foxglove's schemas fix double fields; app.recording.messages rounds those values to
+float32 too (a value beyond float32's range, |x| > 3.4e38, becomes +-inf). Plan records
+(``/preview/*``) and ``extra`` stay float64. Logs written before
+this had double fields under the same names: a reader decodes them with the file's own
+schema records.
+
 Units (the field names carry them; see app.types.telemetry.CycleRecord):
 
 - ``t_s``: sample (simulation) time [s], in every mgemu message;
@@ -40,33 +51,38 @@ MAP_STR_DOUBLE = "map<string,double>"
 OWN_FILE = "mgemu/messages.proto"
 
 _T = descriptor_pb2.FieldDescriptorProto
-_SCALARS = {"double": _T.TYPE_DOUBLE, "string": _T.TYPE_STRING, "bool": _T.TYPE_BOOL}
+_SCALARS = {
+    "double": _T.TYPE_DOUBLE,
+    "float": _T.TYPE_FLOAT,
+    "string": _T.TYPE_STRING,
+    "bool": _T.TYPE_BOOL,
+}
 
 OWN_MESSAGES: dict[str, tuple[tuple[str, str, bool], ...]] = {
     "mgemu.WrenchRaw": (
         ("timestamp", TIMESTAMP, False),
         ("t_s", "double", False),
-        ("wrench_S", "double", True),
+        ("wrench_S", "float", True),
     ),
     "mgemu.WrenchCompensated": (
         ("timestamp", TIMESTAMP, False),
         ("t_s", "double", False),
-        ("wrench_comp_B_W", "double", True),
+        ("wrench_comp_B_W", "float", True),
     ),
     "mgemu.ControllerState": (
         ("timestamp", TIMESTAMP, False),
         ("t_s", "double", False),
-        ("dx", "double", True),
-        ("v", "double", True),
-        ("twist_cmd_W", "double", True),
-        ("qd_cmd_rad_s", "double", True),
-        ("p_tip_W", "double", True),
-        ("quat_W_tip", "double", True),
+        ("dx", "float", True),
+        ("v", "float", True),
+        ("twist_cmd_W", "float", True),
+        ("qd_cmd_rad_s", "float", True),
+        ("p_tip_W", "float", True),
+        ("quat_W_tip", "float", True),
         ("safety_state", "string", False),
         ("safety_reason", "string", False),
         ("extra", MAP_STR_DOUBLE, False),
     ),
-    "mgemu.ContactSet": (("foot_force_W", "double", True), ("in_contact", "bool", True)),
+    "mgemu.ContactSet": (("foot_force_W", "float", True), ("in_contact", "bool", True)),
     "mgemu.Contacts": (
         ("timestamp", TIMESTAMP, False),
         ("t_s", "double", False),
@@ -76,11 +92,11 @@ OWN_MESSAGES: dict[str, tuple[tuple[str, str, bool], ...]] = {
     "mgemu.BodyTruth": (
         ("timestamp", TIMESTAMP, False),
         ("t_s", "double", False),
-        ("p_B_W", "double", True),
-        ("quat_W_B", "double", True),
-        ("twist_B_W", "double", True),
-        ("com_W", "double", True),
-        ("vcom_W", "double", True),
+        ("p_B_W", "float", True),
+        ("quat_W_B", "float", True),
+        ("twist_B_W", "float", True),
+        ("com_W", "float", True),
+        ("vcom_W", "float", True),
     ),
     "mgemu.Event": (
         ("timestamp", TIMESTAMP, False),
@@ -142,7 +158,7 @@ OWN_MESSAGES: dict[str, tuple[tuple[str, str, bool], ...]] = {
     ),
 }
 """mgemu's own messages: name -> (field, type, repeated); type is a scalar ('double',
-'string', 'bool'), a message name or 'map<string,double>'."""
+'float', 'string', 'bool'), a message name or 'map<string,double>'."""
 
 
 def _add_field(mt: Any, name: str, number: int, kind: str, repeated: bool) -> None:

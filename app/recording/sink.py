@@ -2,7 +2,8 @@
 
 - :class:`LogSpec`: the validated, picklable description of one log (checked in the
   caller, so a bad argument fails at construction, before the child process starts);
-- :class:`LogSink`: turns records into protobuf messages (:mod:`app.recording.messages`)
+- :class:`LogSink`: turns records into protobuf messages (:mod:`app.recording.messages`;
+  a cycle's through :mod:`app.recording.cycle_encoder`)
   and writes them with ``mcap.writer.Writer`` (header, channels, times, decimation, footer).
 
 Log times are UTC: the first record gets the wall-clock time at which the log was opened
@@ -32,6 +33,7 @@ from app.errors import RecordingError
 from app.recording import channels as ch
 from app.recording import messages as msgs
 from app.recording.batch_writer import BatchWriter
+from app.recording.cycle_encoder import CycleEncoder
 from app.recording.live import LiveSpec, LiveStream
 from app.types.execution import Attachment
 from app.types.telemetry import CycleRecord, Event
@@ -161,6 +163,7 @@ class LogSink:
         self._t0_s: float | None = None
         self._t0_utc_ns = 0
         self._n_cycles = 0
+        self._encoder = CycleEncoder()
         self._chunk_first_ns: int | None = None
         """Log time of the open chunk's first message (None: no open chunk)."""
         self._chunk_wall_s = 0.0
@@ -244,7 +247,7 @@ class LogSink:
         seq = i & 0xFFFFFFFF
         batch = [
             (self._channel(topic), msg)
-            for topic, msg in msgs.cycle_messages(rec, ns, self.spec.mount, skip)
+            for topic, msg in self._encoder.messages(rec, ns, self.spec.mount, skip)
         ]
         self._chunk_time(ns)
         self._mcap.add_batch(batch, ns, seq)

@@ -1,7 +1,7 @@
 r"""Protocol Buffers wire format, written by hand for the log's fixed message layouts.
 
-Only what the session log needs: varints, tags, length-delimited fields, doubles (packed
-when repeated) and strings. Every scalar is written explicitly, zeros included (valid
+Only what the session log needs: varints, tags, length-delimited fields, doubles and floats
+(packed when repeated) and strings. Every scalar is written explicitly, zeros included (valid
 protobuf; a decoder reads the same values back), so a layout's byte length depends only
 on its array lengths, strings and the timestamp. Field numbers come from the message
 descriptors (app.recording.proto), never typed twice.
@@ -21,6 +21,7 @@ VARINT, I64, LEN, I32 = 0, 1, 2, 5
 _DOUBLE = struct.Struct("<d").pack
 _FIXED32 = struct.Struct("<I").pack
 _F64 = np.dtype("<f8")
+_F32 = np.dtype("<f4")
 
 
 def varint(n: int) -> bytes:
@@ -78,6 +79,23 @@ def packed_doubles(field: int, a: np.ndarray) -> bytes:
     if not data:
         return b""
     return _len_prefix(field, len(data)) + data
+
+
+def packed_floats(field: int, a: np.ndarray) -> bytes:
+    """A packed ``repeated float`` field of the flattened array, rounded to float32
+    (b'' when empty)."""
+    with np.errstate(over="ignore"):  # beyond float32's range (3.4e38): +-inf
+        data = np.asarray(a, _F32).tobytes()
+    if not data:
+        return b""
+    return _len_prefix(field, len(data)) + data
+
+
+def as_float32(a: object) -> np.ndarray:
+    """Float64 values rounded to the nearest float32 (relative error <= 2**-24 = 6e-8): a
+    double field of such values has zero low 29 mantissa bits, which compress."""
+    with np.errstate(over="ignore"):
+        return np.asarray(a, _F32).astype(_F64)
 
 
 def packed_bools(field: int, flags: list[bool]) -> bytes:

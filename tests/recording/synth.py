@@ -171,3 +171,11 @@ def preview_items() -> list[Any]:
             0.003, "p", {"delay_s": 0.25, "jitter_s": 0.0, "loss": 0.0}, {"samples": 3}, "completed"
         ),
     ]
+
+
+def logged(values: Any) -> np.ndarray:
+    """Values as a log stores measured and simulated quantities: rounded to the nearest
+    float32 (app.recording.proto, 'Precision'), returned as float64."""
+    return np.asarray(np.stack(values) if isinstance(values, list) else values, np.float32).astype(
+        np.float64
+    )

@@ -42,7 +42,7 @@ def _assert_prefix(log_path: Path, recs: list[CycleRecord], whole: bool = False)
     assert k == len(recs) if whole else 0 < k < len(recs)
     np.testing.assert_array_equal(c.t_s, [r.t_s for r in recs[:k]])
     np.testing.assert_array_equal(
-        c.wrench_comp_B_W, np.stack([r.wrench_comp_B_W for r in recs[:k]])
+        c.wrench_comp_B_W, synth.logged([r.wrench_comp_B_W for r in recs[:k]])
     )
     return k
 
@@ -134,11 +134,12 @@ def _flip(src: Path, dst: Path, positions: list[int]) -> None:
 
 
 def _assert_subset(log_path: Path, recs: list[CycleRecord]) -> np.ndarray:
-    """Every cycle read is the original cycle of that index, bit for bit; the indices."""
+    """Every cycle read is the original cycle of that index, bit for bit at the log's
+    precision; the indices."""
     c = read_log(log_path).cycles()
     idx = np.asarray(c.cycle, dtype=int)
     np.testing.assert_array_equal(c.t_s, [recs[i].t_s for i in idx])
-    np.testing.assert_array_equal(c.dx, np.stack([recs[i].dx for i in idx]))
+    np.testing.assert_array_equal(c.dx, synth.logged([recs[i].dx for i in idx]))
     return idx
 
 
@@ -261,7 +262,7 @@ def test_random_damage_reads_exact_cycles_or_fails_cleanly(
         assert not log.complete or log.read_stats.messages
         c = log.cycles()
         idx = np.asarray(c.cycle, dtype=int)
-        np.testing.assert_array_equal(c.dx, np.stack([many[i].dx for i in idx]))
+        np.testing.assert_array_equal(c.dx, synth.logged([many[i].dx for i in idx]))
         export_csv(bad, tmp_path / "csv")
         recover(bad, tmp_path / "fixed.mcap")
     except RecordingError:

@@ -75,7 +75,7 @@ def test_controller_state_columns_carry_units(
         assert col in header, col
     assert header[0] == "t_s"
     col = np.array([[float(r[header.index(f"dx_{a}")]) for a in ("x_m", "rz_rad")] for r in rows])
-    np.testing.assert_array_equal(col, np.stack([r.dx[[0, 5]] for r in recs]))
+    np.testing.assert_array_equal(col, synth.logged([r.dx[[0, 5]] for r in recs]))
     assert [r[header.index("safety_state")] for r in rows] == [r.safety_state for r in recs]
 
 

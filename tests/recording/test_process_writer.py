@@ -143,7 +143,8 @@ def test_log_is_message_for_message_the_sinks(tmp_path: Path, case: str) -> None
 
 
 def test_cycles_events_and_params_read_back_identical(tmp_path: Path) -> None:
-    """Cycles (with and without truth/reference), events and parameters read back equal."""
+    """Cycles (with and without truth/reference; quantities at the log's float32 precision),
+    events and parameters read back equal."""
     recs = synth.cycles(N)
     items = [("event", e) for e in synth.events()] + [("params", p) for p in synth.params()]
     _write(ProcessRecorder, tmp_path / "p.mcap", items + [("cycle", r) for r in recs])
@@ -151,7 +152,9 @@ def test_cycles_events_and_params_read_back_identical(tmp_path: Path) -> None:
     c = log.cycles()
     np.testing.assert_array_equal(c.t_s, [r.t_s for r in recs])
     for name in ("wrench_raw_S", "q_arm_rad", "twist_cmd_W", "quat_W_tip", "q_arm_true_rad"):
-        np.testing.assert_array_equal(getattr(c, name), np.stack([getattr(r, name) for r in recs]))
+        np.testing.assert_array_equal(
+            getattr(c, name), synth.logged([getattr(r, name) for r in recs])
+        )
     assert c.safety_reason.tolist() == [r.safety_reason for r in recs]
     for which in ("truth", "reference"):
         has = [getattr(r, which) is not None for r in recs]
@@ -159,7 +162,7 @@ def test_cycles_events_and_params_read_back_identical(tmp_path: Path) -> None:
         want = np.stack(
             [getattr(r, which).foot_force_W for r, h in zip(recs, has, strict=True) if h]
         )
-        np.testing.assert_array_equal(got, np.stack(want))
+        np.testing.assert_array_equal(got, synth.logged(want))
         assert np.isnan(getattr(c, which).p_B_W[~np.asarray(has)]).all()
     assert log.events == synth.events() and log.params == synth.params()
     assert log.config == Config() and log.session["operator"] == "alice"
@@ -172,8 +175,10 @@ def test_ring_wraps_around_many_times(tmp_path: Path) -> None:
                  ring_bytes=64 * 1024)  # fmt: skip
     assert rec.ring_laps >= 10 and rec.written == len(recs)
     c = read_log(tmp_path / "w.mcap").cycles()
-    np.testing.assert_array_equal(c.dx, np.stack([r.dx for r in recs]))
-    np.testing.assert_array_equal(c.truth.com_W[::3], np.stack([r.truth.com_W for r in recs[::3]]))
+    np.testing.assert_array_equal(c.dx, synth.logged([r.dx for r in recs]))
+    np.testing.assert_array_equal(
+        c.truth.com_W[::3], synth.logged([r.truth.com_W for r in recs[::3]])
+    )
 
 
 def test_paused_child_fills_the_backlog_and_loses_nothing(tmp_path: Path) -> None:
@@ -194,7 +199,9 @@ def test_paused_child_fills_the_backlog_and_loses_nothing(tmp_path: Path) -> Non
     assert (rec.backlog, rec.written, rec.pending, rec.dropped) == (0, 300, 0, 0)
     rec.close()
     c = read_log(tmp_path / "b.mcap").cycles()
-    np.testing.assert_array_equal(c.wrench_comp_B_W, np.stack([r.wrench_comp_B_W for r in recs]))
+    np.testing.assert_array_equal(
+        c.wrench_comp_B_W, synth.logged([r.wrench_comp_B_W for r in recs])
+    )
 
 
 def test_child_error_is_raised_on_close_and_prior_data_kept(tmp_path: Path) -> None:
@@ -210,7 +217,7 @@ def test_child_error_is_raised_on_close_and_prior_data_kept(tmp_path: Path) -> N
     assert rec.written == 20 and rec.dropped == 10 and isinstance(rec.error, RecordingError)
     log = read_log(tmp_path / "err.mcap")
     assert not log.truncated
-    np.testing.assert_array_equal(log.cycles().dx, np.stack([r.dx for r in recs[:20]]))
+    np.testing.assert_array_equal(log.cycles().dx, synth.logged([r.dx for r in recs[:20]]))
 
 
 def test_killed_child_makes_close_raise_and_the_file_keeps_a_prefix(tmp_path: Path) -> None:

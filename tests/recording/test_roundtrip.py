@@ -58,8 +58,11 @@ def _stack(recs: list[CycleRecord], get: object, shape: tuple[int, ...]) -> np.n
     return np.stack([np.full(shape, np.nan) if x is None else np.asarray(x) for x in rows])
 
 
-def test_cycle_fields_round_trip_exactly(log_path: Path, recs: list[CycleRecord]) -> None:
-    """Every CycleRecord array field reads back bit-identical through JSON."""
+def test_cycle_fields_round_trip_at_the_log_precision(
+    log_path: Path, recs: list[CycleRecord]
+) -> None:
+    """Times and ``extra`` read back bit-identical; every array field is the float64 value
+    rounded to the nearest float32, bit for bit (app.recording.proto, 'Precision')."""
     c = read_log(log_path).cycles()
     assert len(c) == N
     np.testing.assert_array_equal(c.t_s, [r.t_s for r in recs])
@@ -77,7 +80,9 @@ def test_cycle_fields_round_trip_exactly(log_path: Path, recs: list[CycleRecord]
         "twist_cmd_W",
         "q_arm_true_rad",
     ):
-        np.testing.assert_array_equal(getattr(c, name), np.stack([getattr(r, name) for r in recs]))
+        want = np.stack([getattr(r, name) for r in recs])
+        np.testing.assert_array_equal(getattr(c, name), synth.logged(want), err_msg=name)
+        assert np.abs(getattr(c, name) - want).max() <= 2**-24 * np.abs(want).max(), name
     assert c.safety_state.tolist() == [r.safety_state for r in recs]
     assert c.safety_reason.tolist() == [r.safety_reason for r in recs]
     np.testing.assert_array_equal(c.extra["energy_J"], [r.extra["energy_J"] for r in recs])
@@ -87,7 +92,8 @@ def test_cycle_fields_round_trip_exactly(log_path: Path, recs: list[CycleRecord]
 def test_body_truth_round_trips_with_nan_where_absent(
     log_path: Path, recs: list[CycleRecord], which: str
 ) -> None:
-    """Truth/reference fields read back exactly on cycles that had them and NaN elsewhere."""
+    """Truth/reference fields read back (at float32 precision) on cycles that had them and
+    NaN elsewhere."""
     body = getattr(read_log(log_path).cycles(), which)
     assert body is not None
     for name, shape in (
@@ -100,7 +106,7 @@ def test_body_truth_round_trips_with_nan_where_absent(
         ("vcom_W", (3,)),
     ):
         want = _stack(recs, lambda r, n=name: getattr(getattr(r, which), n, None), shape)
-        np.testing.assert_array_equal(getattr(body, name), want, err_msg=name)
+        np.testing.assert_array_equal(getattr(body, name), synth.logged(want), err_msg=name)
     present = [getattr(r, which) is not None for r in recs]
     flags = [
         np.abs(getattr(r, which).foot_force_W).sum(1) > 0
@@ -181,7 +187,7 @@ def test_non_finite_values_read_back_as_nan(tmp_path: Path) -> None:
     _write(tmp_path / "nan.mcap", [bad])
     got = read_log(tmp_path / "nan.mcap").cycles().wrench_raw_S[0]
     assert np.isnan(got[1]) and got[4] == np.inf
-    np.testing.assert_array_equal(got[[0, 2, 3, 5]], w[[0, 2, 3, 5]])
+    np.testing.assert_array_equal(got[[0, 2, 3, 5]], synth.logged(w[[0, 2, 3, 5]]))
 
 
 def test_decimate_thins_only_the_named_topic(tmp_path: Path, recs: list[CycleRecord]) -> None:
@@ -191,7 +197,7 @@ def test_decimate_thins_only_the_named_topic(tmp_path: Path, recs: list[CycleRec
     assert log.message_counts["/tf"] == len(range(0, N, 7))
     np.testing.assert_array_equal(log.series("/tf")["sequence"], np.arange(0, N, 7))
     assert log.message_counts["/controller/state"] == N
-    np.testing.assert_array_equal(log.cycles().dx, np.stack([r.dx for r in recs]))
+    np.testing.assert_array_equal(log.cycles().dx, synth.logged([r.dx for r in recs]))
 
 
 @pytest.mark.parametrize("bad", [{"/controller/state": 2}, {"/nope": 2}, {"/tf": 0}])

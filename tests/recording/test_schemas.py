@@ -113,9 +113,11 @@ def test_foxglove_messages_match_the_official_schemas(written: Any) -> None:
     assert len(arm) == len(recs)
     for msg, rec in zip(arm, recs, strict=True):
         q = [j.position for j in msg.joints[:7]]
-        assert np.array_equal(q, rec.q_arm_rad)
+        assert np.array_equal(q, synth.logged(rec.q_arm_rad))
         assert [j.HasField("position") for j in msg.joints[7:14]] == [False] * 7
-        assert np.array_equal([j.velocity for j in msg.joints[7:14]], rec.qd_cmd_rad_s)
+        assert np.array_equal(
+            [j.velocity for j in msg.joints[7:14]], synth.logged(rec.qd_cmd_rad_s)
+        )
 
 
 def _layout(desc: Any, seen: set[str] | None = None) -> list[tuple[Any, ...]]:

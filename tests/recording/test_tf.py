@@ -50,7 +50,8 @@ def test_tf_chain_composes_to_the_measured_tip_pose(tmp_path: Path) -> None:
         w, x, y, z = tf[f"{frame}.quat_wxyz"][0]
         p_W = p_W + R_W.apply(tf[f"{frame}.translation"][0])
         R_W = R_W * Rotation.from_quat([x, y, z, w])
-    np.testing.assert_allclose(p_W, rec.p_tip_W, atol=1e-12)
+    # the log stores poses at float32 precision (6e-8 relative): a few roundings of O(1) values
+    np.testing.assert_allclose(p_W, rec.p_tip_W, atol=1e-6)
     w, x, y, z = q
     angle = (R_W.inv() * Rotation.from_quat([x, y, z, w])).magnitude()
-    assert angle < 1e-9
+    assert angle < 1e-6
