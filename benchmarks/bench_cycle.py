@@ -15,8 +15,9 @@ figures of issue 12, each a ratio or a rate measured in this run:
 - ``cycle_ratio_full``: the same with the reference world and the MCAP log;
 - ``log_bytes_per_s``: bytes on disk per simulated second of a log of every cycle at the
   full rate (recorded cycles of a landing replayed into the recorder's public API);
-- ``recorder_cpu_us_per_cycle``: CPU of this process and its children spent recording
-  those cycles, minus the same recorder opened and closed with no cycle, per cycle;
+- ``recorder_cpu_us_per_cycle``: CPU of this process and of the recorder process spent
+  recording those cycles (the recorder's start-up taken off, as read when it is ready),
+  minus the same recorder opened and closed with no cycle, per cycle;
 - ``headless_rtf``: simulated s / wall s of the run loop of ``mgemu run astro_landing``
   (with its log), first cycle to last;
 - ``headless_rtf_cpu``: the same run's simulated s / CPU s of the whole run (model build,
@@ -101,20 +102,29 @@ def landing_records(cfg: config.Config, n: int) -> list[CycleRecord]:
 def recorder_cost(cfg: config.Config, recs: list[CycleRecord], tmp: Path) -> tuple[float, float]:
     """(log bytes per simulated second, recorder CPU per cycle [µs]) of writing recs.
 
-    The recorder's fixed cost (process start, file header and index) is measured with an
-    empty log in the same run and taken off, so the figure is the per-cycle cost.
+    CPU of this process from the first write_cycle to the end of finish(), plus that of
+    the recorder process after its start-up (its CPU when it reports ready, imports and
+    file header, is read from /proc and taken off: it varies by 0.1-0.2 s from one start
+    to the next, 30-60 µs per cycle of 3000, more than the figure itself). The rest of the
+    fixed cost (summary and footer) is measured with an empty log in the same run and
+    taken off too, so the figure is the per-cycle cost.
     """
     meta = {"experiment": cfg.experiment.name}
     cpu_s, size = [], []
     for k, records in enumerate(([], recs)):
         path = tmp / f"log{k}.mcap"
-        c0 = _cpu_s()
         rec = ProcessRecorder(path, config.to_yaml(cfg), meta, t0_s=-10.0)
+        deadline = time.monotonic() + CLOSE_S
+        while not rec.ready and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.05)  # the child's first idle poll
+        start_s = rec.cpu_s
+        c0 = _cpu_s()
         for r in records:
             rec.write_cycle(r)
         state = rec.finish(timeout=CLOSE_S)
         assert state.complete, state.reason
-        cpu_s.append(_cpu_s() - c0)
+        cpu_s.append(_cpu_s() - c0 - start_s)
         size.append(os.path.getsize(path))
     span_s = recs[-1].t_s - recs[0].t_s + cfg.loop.dt
     return (size[1] - size[0]) / span_s, 1e6 * (cpu_s[1] - cpu_s[0]) / len(recs)

@@ -88,29 +88,72 @@ class _Consumer:
     def _batch(self) -> bool:
         """Write up to BATCH records that are next in order; True if any was."""
         n = 0
-        while n < BATCH and self._next():
-            n += 1
+        while n < BATCH:
+            k = self._next(BATCH - n)
+            if not k:
+                break
+            n += k
         if n:
             if self.sink is not None:
                 self.sink.flush()
             self._publish()
         return n > 0
 
-    def _next(self) -> bool:
-        """Write the record with the expected sequence number if it is here."""
+    def _next(self, limit: int) -> int:
+        """Write the record with the expected sequence number if it is here, with the
+        cycle rows of the same layout that follow it in the ring (at most ``limit``
+        records, written at once: LogSink.write_rows); the number of records written."""
         item = self.held.pop(self.expected, None)
-        if item is None:
-            row = self.ring.peek()
-            if row is None or int(row[0]) != self.expected:
-                return False
-            item = self._decode(row)
-            self.ring.release()
-        self._handle(item)
+        if item is not None:
+            self._handle(item)
+            self.expected += 1
+            return 1
+        row = self.ring.peek()
+        if row is None or int(row[0]) != self.expected:
+            return 0
+        item = self._decode(row)
+        self.ring.release()
         self.expected += 1
-        return True
+        if isinstance(item, _Undecodable) or self.sink is None or self.error is not None:
+            self._handle(item)
+            return 1
+        lay, rows = item, [row]
+        while len(rows) < limit and self.expected not in self.held:
+            row = self.ring.peek()
+            if row is None or int(row[0]) != self.expected or not self._known(row, lay):
+                break
+            rows.append(row)
+            self.ring.release()
+            self.expected += 1
+        self._handle_rows(lay, np.stack(rows))
+        return len(rows)
+
+    def _known(self, row: np.ndarray, lay: rg.RowLayout) -> bool:
+        """True if the row has layout ``lay`` (by id and length) and its strings are here."""
+        return (
+            self.layouts.get(int(row[1])) is lay
+            and len(row) == lay.length
+            and int(row[rg.BODY_HEADER + 1]) in self.strings
+            and int(row[rg.BODY_HEADER + 2]) in self.strings
+        )
+
+    def _handle_rows(self, lay: rg.RowLayout, rows: np.ndarray) -> None:
+        """Write cycle rows of one layout: at once when the sink can, else one by one."""
+        assert self.sink is not None
+        try:
+            done = self.sink.write_rows(lay, rows, self.strings)
+        except Exception as exc:  # kept, sent back, raised by the parent's close()
+            self._fail(exc)
+            self.dropped += len(rows)
+            return
+        if done:
+            self.written += len(rows)
+            return
+        for row in rows:
+            self._handle(rg.rebuild(row, lay, self.strings))
 
     def _decode(self, row: np.ndarray) -> Any:
-        """The CycleRecord of a ring entry's body (waits for its layout and strings)."""
+        """The RowLayout of a ring entry's body (waits for it and its strings)."""
         lid = int(row[1])
         codes = (int(row[rg.BODY_HEADER + 1]), int(row[rg.BODY_HEADER + 2]))
         while lid not in self.layouts or not all(c in self.strings for c in codes):
@@ -120,7 +163,7 @@ class _Consumer:
         if len(row) != lay.length:
             msg = f"ring entry of {len(row)} slots, its layout has {lay.length}"
             return _Undecodable(RecordingError(msg))
-        return rg.rebuild(row, lay, self.strings)
+        return lay
 
     def _receive(self, timeout: float) -> bool:
         """Take one message from the queue (waiting up to timeout [s]); False if none."""

@@ -345,6 +345,11 @@ class ProcessRecorder:
         return self._final[2] if self._closed else int(self._hdr[rg.HEAD]) // self._ring.capacity
 
     @property
+    def ready(self) -> bool:
+        """True once the child has started and opened the log (its start-up is over)."""
+        return self._closed or bool(self._hdr[rg.READY])
+
+    @property
     def writing(self) -> bool:
         """True once the child has written its first cycle (start-up is over)."""
         return self._closed or not math.isnan(float(self._hdr_f[rg.LAST_T]))

@@ -24,14 +24,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from mcap.writer import CompressionType
 
 from app import __version__
 from app.config import Config, validate
 from app.errors import RecordingError
+from app.recording import block_encoder as be
 from app.recording import channels as ch
 from app.recording import messages as msgs
+from app.recording import ring as rg
 from app.recording.batch_writer import BatchWriter
 from app.recording.cycle_encoder import CycleEncoder
 from app.recording.live import LiveSpec, LiveStream
@@ -164,6 +167,10 @@ class LogSink:
         self._t0_utc_ns = 0
         self._n_cycles = 0
         self._encoder = CycleEncoder()
+        self._blocks: dict[tuple[Any, ...], be.CycleTemplate | None] = {}
+        """(layout, state, reason, timestamp varint lengths) -> template (None: refused)."""
+        self._takes: dict[rg.RowLayout, bool] = {}
+        """Whether a layout's cycles can be written from rows (write_rows)."""
         self._chunk_first_ns: int | None = None
         """Log time of the open chunk's first message (None: no open chunk)."""
         self._chunk_wall_s = 0.0
@@ -256,6 +263,85 @@ class LogSink:
             for cid, msg in batch:
                 self.live.log(self._topics[cid], ns, msg)
         self.last_t_s = rec.t_s
+
+    def write_rows(self, lay: rg.RowLayout, rows: np.ndarray, strings: dict[int, Any]) -> bool:
+        """Write n cycles from ring bodies ``rows`` (n, lay.length) of layout ``lay`` at
+        once (app.recording.block_encoder): the same bytes as write() of each rebuilt
+        record. False, with nothing written, when they must go one by one instead: with
+        decimation or the live stream, a layout the templates refuse, a time that is not
+        finite or is earlier than t0_s."""
+        t = rows[:, rg.BODY_HEADER]
+        if self.spec.decimate or self.live is not None or not np.isfinite(t).all():
+            return False
+        t0 = self.spec.t0_s if self._t0_s is None else self._t0_s
+        if t0 is not None and not (t >= t0).all():
+            return False
+        code = rows[:, rg.BODY_HEADER + 1 : rg.BODY_HEADER + 3].astype(np.int64)
+        first = rg.rebuild(rows[0], lay, strings)
+        if lay not in self._takes:
+            self._takes[lay] = be.build(first, lay, 8, self.spec.mount, lambda _: 0) is not None
+        if not self._takes[lay]:
+            return False
+        self._time_ns(first.t_s)  # first, as write() would: t0 and its metadata
+        assert self._t0_s is not None
+        ns = self._t0_utc_ns + np.rint((t - self._t0_s) * 1e9).astype(np.int64)
+        ls, ln = be.stamps(ns)
+        key = (((code[:, 0] * 65536 + code[:, 1]) * 16 + ls) * 16 + ln).tolist()
+        ns_list = ns.tolist()
+        # where write() of each record would close chunks (_chunk_time, add_batch)
+        segments: list[tuple[int, int, bool, be.CycleTemplate]] = []
+        """(first row, end row, close the open chunk first, template)."""
+        first_ns, count = self._chunk_first_ns, 0
+        seg_start, close, tpl = 0, False, None
+        for i in range(len(rows)):
+            timed_out = first_ns is not None and ns_list[i] - first_ns >= FLUSH_S * 1e9
+            if first_ns is None or timed_out:
+                first_ns, count = ns_list[i], 0 if timed_out else count
+            new_key = i == 0 or key[i] != key[i - 1]
+            if i > seg_start and (timed_out or new_key):
+                assert tpl is not None
+                segments.append((seg_start, i, close, tpl))
+                seg_start = i
+            if i == seg_start:
+                close = timed_out
+            if new_key:
+                rec = first if i == 0 else rg.rebuild(rows[i], lay, strings)
+                tpl = self._block_template(lay, rec, (int(ls[i]), int(ln[i])))
+                if i == 0 and not timed_out:  # with the channels it may have registered
+                    count = self._mcap.open_chunk_bytes
+            assert tpl is not None
+            count += tpl.size
+            if count > CHUNK_SIZE:  # add_batch would close the chunk after this cycle
+                segments.append((seg_start, i + 1, close, tpl))
+                seg_start, close, count = i + 1, False, 0
+        if seg_start < len(rows):
+            assert tpl is not None
+            segments.append((seg_start, len(rows), close, tpl))
+        for a, b, close_first, tpl in segments:
+            if close_first:
+                self._close_chunk()
+            if self._chunk_first_ns is None:
+                self._chunk_first_ns, self._chunk_wall_s = ns_list[a], time.monotonic()
+            seq = (self._n_cycles + np.arange(a, b)) & 0xFFFFFFFF
+            ts = be.stamp_bytes(ns[a:b], int(ls[a]), int(ln[a]))
+            data = tpl.fill(rows[a:b], ns[a:b], ts, seq, self.spec.mount)
+            cids = [self._channels[t] for t in tpl.topics]
+            self._mcap.add_block(data, cids, tpl.starts, ns[a:b])
+            self.messages += (b - a) * len(cids)
+        self._n_cycles += len(rows)
+        self.last_t_s = float(t[-1])
+        return True
+
+    def _block_template(
+        self, lay: rg.RowLayout, rec: CycleRecord, lengths: tuple[int, int]
+    ) -> be.CycleTemplate | None:
+        """The block template of cycles like rec with timestamp varints of these lengths
+        (built, and its channels registered in message order, on first use)."""
+        key = (lay, rec.safety_state, rec.safety_reason, *lengths)
+        if key not in self._blocks:
+            ts_len = 4 + lengths[0] + lengths[1]
+            self._blocks[key] = be.build(rec, lay, ts_len, self.spec.mount, self._channel)
+        return self._blocks[key]
 
     def _set_t0(self, t_first_s: float) -> None:
         """Fix t0_s and t0_utc_ns at the first record (sample time t_first_s [s])."""
