@@ -2,7 +2,8 @@
 
 - :class:`ProcessRecorder` (process_writer.py): the one recorder (engine, runs, tests,
   benchmarks); the loop copies each cycle into a shared-memory ring (ring.py), a child
-  process (process_child.py) encodes and writes MCAP through sink.py.
+  process (process_child.py) encodes and writes MCAP through sink.py: runs of cycle rows
+  of one layout at once (block_encoder.py, byte-identical to one record at a time).
 - :class:`SessionLog` / :func:`read_log` (reader.py): config, events, parameters, per-topic
   arrays and :meth:`SessionLog.cycles` (the CycleRecord fields as arrays).
 - :func:`export_csv` (export.py): one CSV per topic, column names with units.

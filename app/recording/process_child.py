@@ -4,6 +4,9 @@ Records arrive on two paths, each in order: cycle rows in the shared ring, and e
 else (events, parameters, whole records, plus the layouts and strings the rows refer to)
 on a queue. Each record has the producer's sequence number; the child writes them strictly
 in that order (a queued record waits in ``held`` until the rows before it are written).
+Consecutive cycle rows of one layout are handed to the sink together
+(:meth:`~app.recording.sink.LogSink.write_rows`, up to BATCH at once), which writes them
+with a few numpy calls instead of ~100 µs of Python per cycle.
 Counters and flags go to the ring header; the first failure is sent back over a pipe.
 """
 

@@ -3,7 +3,8 @@
 - :class:`LogSpec`: the validated, picklable description of one log (checked in the
   caller, so a bad argument fails at construction, before the child process starts);
 - :class:`LogSink`: turns records into protobuf messages (:mod:`app.recording.messages`;
-  a cycle's through :mod:`app.recording.cycle_encoder`)
+  a cycle's through :mod:`app.recording.cycle_encoder`, runs of cycles straight from the
+  ring's rows through :mod:`app.recording.block_encoder`)
   and writes them with ``mcap.writer.Writer`` (header, channels, times, decimation, footer).
 
 Log times are UTC: the first record gets the wall-clock time at which the log was opened

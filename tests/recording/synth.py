@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -48,6 +49,13 @@ def cycle(rng: np.random.Generator, i: int, truth: bool, reference: bool) -> Cyc
         q_arm_true_rad=r(7),
         extra={"energy_J": float(r(1)[0]), "tau_s": 0.5},
     )
+
+
+def non_finite(rec: CycleRecord) -> CycleRecord:
+    """rec with a NaN and an infinity in its raw wrench and ``dx`` beyond float32's range."""
+    w = rec.wrench_raw_S.copy()
+    w[[1, 4]] = np.nan, np.inf
+    return dataclasses.replace(rec, wrench_raw_S=w, dx=rec.dx * 1e40)
 
 
 def cycles(n: int, seed: int = 0) -> list[CycleRecord]:

@@ -35,9 +35,7 @@ def _records(seed: int) -> list[CycleRecord]:
         if rec.truth is not None and run % 4 == 1:
             rec = dataclasses.replace(rec, truth=synth.body(rng, n_feet=run % 7))
         if i % 9 == 4:
-            w = rec.wrench_raw_S.copy()
-            w[[1, 4]] = np.nan, np.inf
-            rec = dataclasses.replace(rec, wrench_raw_S=w, dx=rec.dx * 1e40)
+            rec = synth.non_finite(rec)
         out.append(rec)
     return out
 

@@ -34,9 +34,7 @@ def _variants(rng: np.random.Generator) -> list[CycleRecord]:
             body = dataclasses.replace(rec.reference, q_limbs_rad=np.zeros(0))
             rec = dataclasses.replace(rec, reference=body)
         if i % 4 == 3:
-            w = rec.wrench_raw_S.copy()
-            w[[1, 4]] = np.nan, np.inf
-            rec = dataclasses.replace(rec, wrench_raw_S=w, dx=rec.dx * 1e40)
+            rec = synth.non_finite(rec)
         out.append(rec)
     return out
 
