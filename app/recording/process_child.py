@@ -24,9 +24,12 @@ from app.errors import RecordingError
 from app.recording import ring as rg
 from app.recording.sink import LogSink, LogSpec
 
-IDLE_S = 0.01
+IDLE_S = 0.05
 """Wait for new records when idle [s]: the ring is polled at this rate (queue messages wake
-the child at once); larger batches cost ~10 % less CPU per record than polling at 2 ms."""
+the child at once). Rows are written in runs (LogSink.write_rows), so a wake's fixed cost
+is shared by the cycles that arrived since the last: at 1 kHz, polling every 50 ms instead
+of 10 ms halves the child's CPU per cycle (57-70 µs instead of 123 µs, loaded machine).
+Chunks still close every sink.FLUSH_S."""
 BATCH = 512
 """Most records written between counter updates and file flushes."""
 
