@@ -15,9 +15,9 @@ figures of issue 12, each a ratio or a rate measured in this run:
 - ``cycle_ratio_full``: the same with the reference world and the MCAP log;
 - ``log_bytes_per_s``: bytes on disk per simulated second of a log of every cycle at the
   full rate (recorded cycles of a landing replayed into the recorder's public API);
-- ``recorder_cpu_us_per_cycle``: CPU of this process and of the recorder process spent
-  recording those cycles (the recorder's start-up taken off, as read when it is ready),
-  minus the same recorder opened and closed with no cycle, per cycle;
+- ``recorder_cpu_us_per_cycle``: CPU of this process and of the recorder process from
+  the first of those cycles until the recorder has written the last, per cycle (the
+  recorder's start-up and end, per log, left out);
 - ``headless_rtf``: simulated s / wall s of the run loop of ``mgemu run astro_landing``
   (with its log), first cycle to last;
 - ``headless_rtf_cpu``: the same run's simulated s / CPU s of the whole run (model build,
@@ -102,12 +102,12 @@ def landing_records(cfg: config.Config, n: int) -> list[CycleRecord]:
 def recorder_cost(cfg: config.Config, recs: list[CycleRecord], tmp: Path) -> tuple[float, float]:
     """(log bytes per simulated second, recorder CPU per cycle [µs]) of writing recs.
 
-    CPU of this process from the first write_cycle to the end of finish(), plus that of
-    the recorder process after its start-up (its CPU when it reports ready, imports and
-    file header, is read from /proc and taken off: it varies by 0.1-0.2 s from one start
-    to the next, 30-60 µs per cycle of 3000, more than the figure itself). The rest of the
-    fixed cost (summary and footer) is measured with an empty log in the same run and
-    taken off too, so the figure is the per-cycle cost.
+    CPU of this process and of the recorder process from the first write_cycle until the
+    recorder has written every cycle (``flush_wait``), the recorder's read from /proc
+    (NaN where there is none). Its start-up (imports, file header) and its end (summary,
+    footer, interpreter exit), 0.6-0.8 s and 0.2-0.35 s of CPU that vary by 0.1-0.2 s
+    from one process to the next (30-60 µs per cycle of 3000, more than the figure), are
+    per log, not per cycle, and left out. The bytes are those beyond an empty log's.
     """
     meta = {"experiment": cfg.experiment.name}
     cpu_s, size = [], []
@@ -118,13 +118,13 @@ def recorder_cost(cfg: config.Config, recs: list[CycleRecord], tmp: Path) -> tup
         while not rec.ready and time.monotonic() < deadline:
             time.sleep(0.01)
         time.sleep(0.05)  # the child's first idle poll
-        start_s = rec.cpu_s
-        c0 = _cpu_s()
+        child0_s, c0 = rec.cpu_s, time.process_time()
         for r in records:
             rec.write_cycle(r)
+        assert rec.flush_wait(CLOSE_S), "the recorder did not write every cycle"
+        cpu_s.append(time.process_time() - c0 + rec.cpu_s - child0_s)
         state = rec.finish(timeout=CLOSE_S)
         assert state.complete, state.reason
-        cpu_s.append(_cpu_s() - c0 - start_s)
         size.append(os.path.getsize(path))
     span_s = recs[-1].t_s - recs[0].t_s + cfg.loop.dt
     return (size[1] - size[0]) / span_s, 1e6 * (cpu_s[1] - cpu_s[0]) / len(recs)
