@@ -140,8 +140,10 @@ def build(
     order). None when the reference encoder does not take the layout either
     (cycle_encoder's templates refuse it)."""
     body = ce._build(rec)
-    if body is None:
-        return None
+    poses = [(rec.p_tip_W, rec.quat_W_tip)]
+    poses += [(b.p_B_W, b.quat_W_B) for b in (rec.truth, rec.reference) if b is not None]
+    if body is None or any(np.size(p) != 3 or np.size(q) != 4 for p, q in poses):
+        return None  # the one-by-one path gives the reference encoder's error
     where = np.full(len(body.buf), -1, dtype=np.intp)
     """Position in the cycle of each byte of the body template."""
     parts: list[bytes] = []

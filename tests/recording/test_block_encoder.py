@@ -156,3 +156,16 @@ def test_stamps_are_the_reference_timestamps() -> None:
     for k, t in enumerate(ns.tolist()):
         got = stamp_bytes(ns[k : k + 1], int(ls[k]), int(ln[k]))
         assert got.tobytes() == stamp(t)
+
+
+def test_a_pose_of_the_wrong_length_takes_the_single_path(tmp_path: Path) -> None:
+    """A tip position of 4 values: write_rows declines (write() then fails as the
+    reference encoder does) instead of writing a wrong /tf."""
+    spec = sk.LogSpec.build(tmp_path / "x.mcap", to_yaml(Config()), {}, t0_s=0.0)
+    rec = dataclasses.replace(synth.cycles(1)[0], p_tip_W=np.zeros(4))
+    rows, strings = _rows([rec])
+    sink = sk.LogSink(spec)
+    assert not sink.write_rows(rows[0][0], rows[0][1][None], strings)
+    with pytest.raises(ValueError):
+        sink.write(rec)
+    sink.finish()
