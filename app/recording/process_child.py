@@ -4,6 +4,9 @@ Records arrive on two paths, each in order: cycle rows in the shared ring, and e
 else (events, parameters, whole records, plus the layouts and strings the rows refer to)
 on a queue. Each record has the producer's sequence number; the child writes them strictly
 in that order (a queued record waits in ``held`` until the rows before it are written).
+Consecutive cycle rows of one layout are handed to the sink together
+(:meth:`~app.recording.sink.LogSink.write_rows`, up to BATCH at once), which writes them
+with a few numpy calls instead of ~100 µs of Python per cycle.
 Counters and flags go to the ring header; the first failure is sent back over a pipe.
 """
 
@@ -21,9 +24,12 @@ from app.errors import RecordingError
 from app.recording import ring as rg
 from app.recording.sink import LogSink, LogSpec
 
-IDLE_S = 0.01
+IDLE_S = 0.05
 """Wait for new records when idle [s]: the ring is polled at this rate (queue messages wake
-the child at once); larger batches cost ~10 % less CPU per record than polling at 2 ms."""
+the child at once). Rows are written in runs (LogSink.write_rows), so a wake's fixed cost
+is shared by the cycles that arrived since the last: at 1 kHz, polling every 50 ms instead
+of 10 ms halves the child's CPU per cycle (57-70 µs instead of 123 µs, loaded machine).
+Chunks still close every sink.FLUSH_S."""
 BATCH = 512
 """Most records written between counter updates and file flushes."""
 
@@ -88,29 +94,72 @@ class _Consumer:
     def _batch(self) -> bool:
         """Write up to BATCH records that are next in order; True if any was."""
         n = 0
-        while n < BATCH and self._next():
-            n += 1
+        while n < BATCH:
+            k = self._next(BATCH - n)
+            if not k:
+                break
+            n += k
         if n:
             if self.sink is not None:
                 self.sink.flush()
             self._publish()
         return n > 0
 
-    def _next(self) -> bool:
-        """Write the record with the expected sequence number if it is here."""
+    def _next(self, limit: int) -> int:
+        """Write the record with the expected sequence number if it is here, with the
+        cycle rows of the same layout that follow it in the ring (at most ``limit``
+        records, written at once: LogSink.write_rows); the number of records written."""
         item = self.held.pop(self.expected, None)
-        if item is None:
-            row = self.ring.peek()
-            if row is None or int(row[0]) != self.expected:
-                return False
-            item = self._decode(row)
-            self.ring.release()
-        self._handle(item)
+        if item is not None:
+            self._handle(item)
+            self.expected += 1
+            return 1
+        row = self.ring.peek()
+        if row is None or int(row[0]) != self.expected:
+            return 0
+        item = self._decode(row)
+        self.ring.release()
         self.expected += 1
-        return True
+        if isinstance(item, _Undecodable) or self.sink is None or self.error is not None:
+            self._handle(item)
+            return 1
+        lay, rows = item, [row]
+        while len(rows) < limit and self.expected not in self.held:
+            row = self.ring.peek()
+            if row is None or int(row[0]) != self.expected or not self._known(row, lay):
+                break
+            rows.append(row)
+            self.ring.release()
+            self.expected += 1
+        self._handle_rows(lay, np.stack(rows))
+        return len(rows)
+
+    def _known(self, row: np.ndarray, lay: rg.RowLayout) -> bool:
+        """True if the row has layout ``lay`` (by id and length) and its strings are here."""
+        return (
+            self.layouts.get(int(row[1])) is lay
+            and len(row) == lay.length
+            and int(row[rg.BODY_HEADER + 1]) in self.strings
+            and int(row[rg.BODY_HEADER + 2]) in self.strings
+        )
+
+    def _handle_rows(self, lay: rg.RowLayout, rows: np.ndarray) -> None:
+        """Write cycle rows of one layout: at once when the sink can, else one by one."""
+        assert self.sink is not None
+        try:
+            done = self.sink.write_rows(lay, rows, self.strings)
+        except Exception as exc:  # kept, sent back, raised by the parent's close()
+            self._fail(exc)
+            self.dropped += len(rows)
+            return
+        if done:
+            self.written += len(rows)
+            return
+        for row in rows:
+            self._handle(rg.rebuild(row, lay, self.strings))
 
     def _decode(self, row: np.ndarray) -> Any:
-        """The CycleRecord of a ring entry's body (waits for its layout and strings)."""
+        """The RowLayout of a ring entry's body (waits for it and its strings)."""
         lid = int(row[1])
         codes = (int(row[rg.BODY_HEADER + 1]), int(row[rg.BODY_HEADER + 2]))
         while lid not in self.layouts or not all(c in self.strings for c in codes):
@@ -120,7 +169,7 @@ class _Consumer:
         if len(row) != lay.length:
             msg = f"ring entry of {len(row)} slots, its layout has {lay.length}"
             return _Undecodable(RecordingError(msg))
-        return rg.rebuild(row, lay, self.strings)
+        return lay
 
     def _receive(self, timeout: float) -> bool:
         """Take one message from the queue (waiting up to timeout [s]); False if none."""

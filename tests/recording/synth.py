@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -48,6 +49,13 @@ def cycle(rng: np.random.Generator, i: int, truth: bool, reference: bool) -> Cyc
         q_arm_true_rad=r(7),
         extra={"energy_J": float(r(1)[0]), "tau_s": 0.5},
     )
+
+
+def non_finite(rec: CycleRecord) -> CycleRecord:
+    """rec with a NaN and an infinity in its raw wrench and ``dx`` beyond float32's range."""
+    w = rec.wrench_raw_S.copy()
+    w[[1, 4]] = np.nan, np.inf
+    return dataclasses.replace(rec, wrench_raw_S=w, dx=rec.dx * 1e40)
 
 
 def cycles(n: int, seed: int = 0) -> list[CycleRecord]:
@@ -171,3 +179,11 @@ def preview_items() -> list[Any]:
             0.003, "p", {"delay_s": 0.25, "jitter_s": 0.0, "loss": 0.0}, {"samples": 3}, "completed"
         ),
     ]
+
+
+def logged(values: Any) -> np.ndarray:
+    """Values as a log stores measured and simulated quantities: rounded to the nearest
+    float32 (app.recording.proto, 'Precision'), returned as float64."""
+    return np.asarray(np.stack(values) if isinstance(values, list) else values, np.float32).astype(
+        np.float64
+    )
