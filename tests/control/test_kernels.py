@@ -147,11 +147,11 @@ def _ik_rtol(J: np.ndarray, sigma_min: float, lam0_sq: float) -> float:
 
 def _same_ik(got: IKResult, ref: IKResult, J: np.ndarray, lam0_sq: float):
     """Equal to 1e-12, joint velocities normwise (a linear solve's error scales with the
-    largest component, not each one) and their velocity-limit scale within :func:`_ik_rtol`. sigma_min is compared as
-    sigma_min^2, the eigenvalue both compute: at a singular pose (joints removed at their
-    limits) it is rounding noise, ~1e-19, and its square root differs (3e-10 against 0)
-    though the solutions agree; for the same reason the reasons' printout of it is compared
-    only where sigma_min^2 > 1e-12."""
+    largest component, not each one) and their velocity-limit scale within
+    :func:`_ik_rtol`. sigma_min is compared as sigma_min^2, the eigenvalue both compute: at
+    a singular pose (joints removed at their limits) it is rounding noise, ~1e-19, and its
+    square root differs (3e-10 against 0) though the solutions agree; for the same reason
+    the reasons' printout of it is compared only where sigma_min^2 > 1e-12."""
     rtol = _ik_rtol(J, ref.sigma_min, lam0_sq)
     err = float(np.max(np.abs(np.asarray(got.qd) - np.asarray(ref.qd))))
     assert err <= rtol * max(1.0, float(np.max(np.abs(ref.qd)))), (err, rtol, got.qd, ref.qd)
