@@ -7,7 +7,7 @@ import math
 import mpmath
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from app.control.admittance import (
@@ -362,6 +362,7 @@ def test_states_are_snapshots() -> None:
     v0=st.floats(-1.0, 1.0),
     compiled=st.booleans(),
 )
+@example(m=0.5, m_extra=0.0, K=0.0, C=0.0, q=5e-324, v0=0.0, compiled=False)
 def test_own_inertia_input_carries_the_steps_acceleration(
     m: float, m_extra: float, K: float, C: float, q: float, v0: float, compiled: bool
 ) -> None:
@@ -378,4 +379,5 @@ def test_own_inertia_input_carries_the_steps_acceleration(
     np.testing.assert_allclose(u[:3], q_W[:3] - m_extra * a[:3], rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(u[3:], q_W[3:])
     if K == 0.0 and C == 0.0:
-        np.testing.assert_allclose(u[:3], q_W[:3] * m / (m + m_extra), rtol=1e-12)
+        # atol: below the normal floats (q = 5e-324) the two roundings differ by an ulp
+        np.testing.assert_allclose(u[:3], q_W[:3] * m / (m + m_extra), rtol=1e-12, atol=1e-300)
