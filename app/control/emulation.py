@@ -40,7 +40,7 @@ from app.control.virtual_body import (
 from app.control.wrench import G_W, PayloadModel, contact_wrench_B_W, tare
 from app.maths.rotations import quat_to_matrix
 from app.maths.se3 import SE3
-from app.model.astro import posture_com_shift_B, rest_posture_rad, sagged_posture_rad
+from app.model.astro import LimbStatics, rest_posture_rad
 from app.model.limb_gravity import limb_load_gravity_W
 from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
 from app.model.pa10 import ArmFrames, PA10Kinematics
@@ -130,6 +130,8 @@ class EmulationController:
         self.payload = self.payload_model(cfg)
         self._com_rest_S = self.payload.com_S.copy()
         self._posture: np.ndarray | None = None
+        self._limbs = LimbStatics(cfg.robot)
+        """The limbs' sag and CoM shift (constants computed once: set_limb_posture)."""
         self._limb_gravity_W = limb_load_gravity_W(cfg)
         params = AdmittanceParams(
             m=np.asarray(cfg.controller.m, float),
@@ -198,12 +200,12 @@ class EmulationController:
         if self._posture is not None and np.array_equal(q, self._posture):
             return
         self._posture = q.copy()
-        robot = self.cfg.robot
+        limbs = self._limbs
         g_B = quat_to_matrix(self.virtual.state.quat_W).T @ self._limb_gravity_W
-        shift_B = posture_com_shift_B(robot, sagged_posture_rad(robot, q, g_B))
+        shift_B = limbs.com_shift_B(limbs.sagged_rad(q, g_B))
         if self.cfg.controller.compensation.payload_com_S_m is not None:
-            rest = rest_posture_rad(robot)
-            shift_B = shift_B - posture_com_shift_B(robot, sagged_posture_rad(robot, rest, g_B))
+            rest = rest_posture_rad(self.cfg.robot)
+            shift_B = shift_B - limbs.com_shift_B(limbs.sagged_rad(rest, g_B))
         shift_S = self.mount.T_F_S.R.T @ (self.mount.T_F_B.R @ shift_B)
         p = self.payload
         self.payload = PayloadModel(p.mass_kg, self._com_rest_S + shift_S, p.bias_S)

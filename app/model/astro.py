@@ -185,30 +185,9 @@ def limb_links_moment_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.n
     -> (3,). With :math:`u = (\cos a, \sin a, 0)`, :math:`a = \phi_i + q_0` and
     :math:`e(\theta) = R_z(a) R_y(\theta) e_x = (u \cos\theta, -\sin\theta)`, the link
     coms are :math:`h_i + u L_0/2`, :math:`h_i + u L_0 + e(q_1) L_1/2` and
-    :math:`h_i + u L_0 + e(q_1) L_1 + e(q_1 + q_2) L_2/2` (vectorized :meth:`Astro.parts`)."""
-    limbs = robot_cfg.limbs
-    n = limbs.count
-    q = np.asarray(q_limbs_rad, dtype=float).reshape(n, 3)
-    phi = 2.0 * np.pi * np.arange(n) / n
-    hip = np.column_stack(
-        [robot_cfg.body_radius_m * np.cos(phi), robot_cfg.body_radius_m * np.sin(phi),
-         np.full(n, -0.5 * robot_cfg.body_height_m)]
-    )  # fmt: skip
-    a = phi + q[:, 0]
-    u = np.column_stack([np.cos(a), np.sin(a), np.zeros(n)])
-
-    def e(theta: np.ndarray) -> np.ndarray:
-        return np.column_stack([u[:, :2] * np.cos(theta)[:, None], -np.sin(theta)])
-
-    l0, l1, l2 = limbs.link_lengths_m
-    m0, m1, m2 = limbs.link_masses_kg
-    knee = hip + u * l0 + e(q[:, 1]) * l1
-    coms = (
-        m0 * (hip + u * (l0 / 2))
-        + m1 * (hip + u * l0 + e(q[:, 1]) * (l1 / 2))
-        + m2 * (knee + e(q[:, 1] + q[:, 2]) * (l2 / 2))
-    )
-    return coms.sum(axis=0)
+    :math:`h_i + u L_0 + e(q_1) L_1 + e(q_1 + q_2) L_2/2` (vectorized :meth:`Astro.parts`;
+    :class:`LimbStatics` keeps the constants for repeated use)."""
+    return LimbStatics(robot_cfg).links_moment_B(q_limbs_rad)
 
 
 def rest_posture_rad(robot_cfg: RobotConfig) -> np.ndarray:
@@ -221,13 +200,7 @@ def rest_posture_rad(robot_cfg: RobotConfig) -> np.ndarray:
 def posture_com_shift_B(robot_cfg: RobotConfig, q_limbs_rad: np.ndarray) -> np.ndarray:
     """How far ASTRO's centre of mass moves in B when its limbs go from the rest posture to
     q_limbs_rad (3 n_limbs,) [rad] -> (3,) [m] (zero for the probe)."""
-    if robot_cfg.payload == "probe":
-        return np.zeros(3)
-    limbs = robot_cfg.limbs
-    mass = robot_cfg.body_mass_kg + limbs.count * sum(limbs.link_masses_kg)
-    rest = rest_posture_rad(robot_cfg)
-    moved = limb_links_moment_B(robot_cfg, q_limbs_rad) - limb_links_moment_B(robot_cfg, rest)
-    return moved / mass
+    return LimbStatics(robot_cfg).com_shift_B(q_limbs_rad)
 
 
 def limb_gravity_torques(
@@ -296,11 +269,69 @@ def sagged_posture_rad(
     :func:`limb_gravity_torques`, by fixed-point steps :math:`q \leftarrow q_t + Q(q)/k`
     (contracting: :math:`|\partial Q/\partial q| \ll k`; 4 steps leave ~1e-8 rad in 1 g).
     Joint limits are not applied."""
-    qt = np.asarray(q_targets_rad, dtype=float).reshape(-1)
-    k = np.tile(
-        np.asarray(robot_cfg.limbs.joint_stiffness_Nm_rad, dtype=float), robot_cfg.limbs.count
-    )
-    q = qt.copy()
-    for _ in range(iterations):
-        q = qt + limb_gravity_torques(robot_cfg, q, g_B) / k
-    return q
+    return LimbStatics(robot_cfg).sagged_rad(q_targets_rad, g_B, iterations)
+
+
+class LimbStatics:
+    """:func:`limb_links_moment_B`, :func:`posture_com_shift_B` and
+    :func:`sagged_posture_rad` of one robot with its constants computed once (the
+    hip positions, the servo stiffnesses, the rest posture's moment): a controller
+    re-evaluates them at every step of a motion plan."""
+
+    def __init__(self, robot_cfg: RobotConfig) -> None:
+        limbs = robot_cfg.limbs
+        n = self.n = limbs.count
+        self.probe = robot_cfg.payload == "probe"
+        self.gravity = LimbGravity(robot_cfg)
+        self.phi = 2.0 * np.pi * np.arange(n) / n
+        self.hip = np.column_stack(
+            [robot_cfg.body_radius_m * np.cos(self.phi), robot_cfg.body_radius_m * np.sin(self.phi),
+             np.full(n, -0.5 * robot_cfg.body_height_m)]
+        )  # fmt: skip
+        self.lengths_m = tuple(limbs.link_lengths_m)
+        self.masses_kg = tuple(limbs.link_masses_kg)
+        self.mass_kg = robot_cfg.body_mass_kg + n * sum(limbs.link_masses_kg)
+        """ASTRO's total mass [kg]."""
+        self.k = np.tile(np.asarray(limbs.joint_stiffness_Nm_rad, dtype=float), n)
+        """(3 n,) servo stiffness of every joint [N m/rad]."""
+        self._rest_moment = self.links_moment_B(rest_posture_rad(robot_cfg))
+
+    def links_moment_B(self, q_limbs_rad: np.ndarray) -> np.ndarray:
+        """:func:`limb_links_moment_B` (3,) [kg m] at q_limbs_rad (3 n,) [rad]."""
+        n, hip = self.n, self.hip
+        q = np.asarray(q_limbs_rad, dtype=float).reshape(n, 3)
+        a = self.phi + q[:, 0]
+        u = np.zeros((n, 3))
+        u[:, 0], u[:, 1] = np.cos(a), np.sin(a)
+
+        def e(theta: np.ndarray) -> np.ndarray:
+            out = np.empty((n, 3))
+            out[:, :2] = u[:, :2] * np.cos(theta)[:, None]
+            out[:, 2] = -np.sin(theta)
+            return out
+
+        l0, l1, l2 = self.lengths_m
+        m0, m1, m2 = self.masses_kg
+        knee = hip + u * l0 + e(q[:, 1]) * l1
+        coms = (
+            m0 * (hip + u * (l0 / 2))
+            + m1 * (hip + u * l0 + e(q[:, 1]) * (l1 / 2))
+            + m2 * (knee + e(q[:, 1] + q[:, 2]) * (l2 / 2))
+        )
+        return coms.sum(axis=0)
+
+    def com_shift_B(self, q_limbs_rad: np.ndarray) -> np.ndarray:
+        """:func:`posture_com_shift_B` (3,) [m] at q_limbs_rad (3 n,) [rad]."""
+        if self.probe:
+            return np.zeros(3)
+        return (self.links_moment_B(q_limbs_rad) - self._rest_moment) / self.mass_kg
+
+    def sagged_rad(
+        self, q_targets_rad: np.ndarray, g_B: np.ndarray, iterations: int = 4
+    ) -> np.ndarray:
+        """:func:`sagged_posture_rad` (3 n,) [rad] of targets (3 n,) [rad] in g_B (3,)."""
+        qt = np.asarray(q_targets_rad, dtype=float).reshape(-1)
+        q = qt.copy()
+        for _ in range(iterations):
+            q = qt + self.gravity.torques(q, g_B) / self.k
+        return q

@@ -126,3 +126,24 @@ def test_posture_com_shift_matches_the_parts(q):
     rob = astro.Astro(cfg)
     want = astro.combine(rob.parts(np.array(q))).com_B - astro.combine(rob.parts()).com_B
     np.testing.assert_allclose(astro.posture_com_shift_B(cfg, np.array(q)), want, atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(st.lists(st.floats(-1.5, 1.5), min_size=18, max_size=18), min_size=1, max_size=4),
+    st.lists(st.floats(-10.0, 10.0), min_size=3, max_size=3),
+)
+def test_kept_limb_statics_equal_fresh_ones(postures, g_B):
+    """One LimbStatics reused over a sequence of postures (a controller's, through a plan)
+    gives each posture's sag and com shift bit for bit as the module functions do fresh,
+    and its com shift matches the rigid parts (so its kept rest moment is the rest's)."""
+    cfg = Config().robot
+    kept = astro.LimbStatics(cfg)
+    rob = astro.Astro(cfg)
+    g = np.array(g_B)
+    for q in map(np.array, postures):
+        sag = kept.sagged_rad(q, g)
+        assert np.array_equal(sag, astro.sagged_posture_rad(cfg, q, g))
+        assert np.array_equal(kept.com_shift_B(sag), astro.posture_com_shift_B(cfg, sag))
+        want = astro.combine(rob.parts(sag)).com_B - astro.combine(rob.parts()).com_B
+        np.testing.assert_allclose(kept.com_shift_B(sag), want, atol=1e-12)
