@@ -240,6 +240,7 @@ class AdmittanceController:
         self._discretization: Discretization = discretization
         self._rotation = bool(rotation)
         self._M = self._build_matrix(params)
+        self._velocity_rows = self._rows_of(self._M)
         self._params = params
         self._mK = np.concatenate([params.m, params.K])
         self._u = np.zeros(18)  # [dx (6), v (6), q (6)]
@@ -345,12 +346,20 @@ class AdmittanceController:
         (with K = C = 0: :math:`q = q_W\, m/(m + m_e)`). The body then moves as one of mass
         :math:`m + m_e` driven by ``q_W``, with no lag on the added inertia."""
         q = np.array(q_W, dtype=float)
-        M, u, dt = self._M, self._u, self._dt
-        for i in range(_N_LIN):
-            r = 6 + i
-            free = M[r, i] * u[i] + (M[r, r] - 1.0) * u[r]
-            q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * M[r, 12 + i] / dt)
+        u, dt = self._u.tolist(), self._dt
+        for i, (phi_10, phi_11_1, gamma_1) in enumerate(self._velocity_rows):
+            free = phi_10 * u[i] + phi_11_1 * u[6 + i]
+            q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * gamma_1 / dt)
         return q
+
+    @staticmethod
+    def _rows_of(M: np.ndarray) -> tuple[tuple[float, float, float], ...]:
+        """(Phi_10, Phi_11 - 1, Gamma_1) of each translational axis' velocity row of M
+        (:meth:`with_own_inertia`'s constants, as floats)."""
+        return tuple(
+            (float(M[6 + i, i]), float(M[6 + i, 6 + i] - 1.0), float(M[6 + i, 12 + i]))
+            for i in range(_N_LIN)
+        )
 
     def set_params(self, params: AdmittanceParams) -> None:
         """Swap parameters; validated and stability-checked first (a refusal changes nothing).
@@ -360,6 +369,7 @@ class AdmittanceController:
         """
         M = self._build_matrix(params)
         self._M = M
+        self._velocity_rows = self._rows_of(M)
         self._params = params
         self._mK = np.concatenate([params.m, params.K])
         self._energy_J = None

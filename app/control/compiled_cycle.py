@@ -34,8 +34,9 @@ class FrontEnd:
         F = block[k.FRONT_F : k.FRONT_S].reshape(3, 4)
         S = block[k.FRONT_S : k.FRONT_B].reshape(3, 4)
         B = block[k.FRONT_B : k.FRONT_WRENCH].reshape(3, 4)
+        pose = SE3.of_float_arrays
         self.poses = MountPoses(
-            SE3(F[:, :3], F[:, 3]), SE3(S[:, :3], S[:, 3]), SE3(B[:, :3], B[:, 3])
+            pose(F[:, :3], F[:, 3]), pose(S[:, :3], S[:, 3]), pose(B[:, :3], B[:, 3])
         )
         """Flange, sensor and base poses in W."""
         self.wrench_B_W = block[k.FRONT_WRENCH : k.FRONT_J]

@@ -39,6 +39,15 @@ class SE3:
             raise ValueError(f"SE3: R must be (3, 3) and p (3,), got {R.shape} and {p.shape}")
 
     @staticmethod
+    def of_float_arrays(R: np.ndarray, p: np.ndarray) -> SE3:
+        """The pose of R (3, 3) and p (3,), float64 arrays already (a compiled kernel's
+        output views, once per control cycle): built without the checks."""
+        T = object.__new__(SE3)
+        object.__setattr__(T, "R", R)
+        object.__setattr__(T, "p", p)
+        return T
+
+    @staticmethod
     def identity() -> SE3:
         """The frame itself: R = I, p = 0."""
         return SE3(np.eye(3), np.zeros(3))

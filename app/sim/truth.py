@@ -78,17 +78,36 @@ class _Kinematics:
         """B's position (3,) [m], attitude (4,), velocity (6,) (angular, linear of B's
         origin; W) [rad/s, m/s] and its subtree's com and com velocity (3,) [m, m/s] at
         the data's state, into the arrays given."""
+        self._passes(vel6)
+        xpos, xquat, com, vcom = self._rows
+        p_B_W[:] = xpos
+        quat_W_B[:] = xquat
+        com_W[:] = com
+        vcom_W[:] = vcom
+
+    def _passes(self, vel6: np.ndarray) -> None:
+        """MuJoCo's passes at the data's state; B's velocity into vel6 (6,)."""
         m, d = self.model, self.data
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
         mujoco.mj_subtreeVel(m, d)
         mujoco.mj_objectVelocity(m, d, _XBODY, self.base, vel6, 0)
+
+    def rows_into(self, qpos: np.ndarray, qvel: np.ndarray, r: _Readout) -> None:
+        """:meth:`into` at each state (qpos (n, nq), qvel (n, nv)), into r's rows (n, k)
+        (one loop with everything bound: ~5 us a row, MuJoCo's passes)."""
+        dq, dv, passes = self.data.qpos, self.data.qvel, self._passes
         xpos, xquat, com, vcom = self._rows
-        p_B_W[:] = xpos
-        quat_W_B[:] = xquat
-        com_W[:] = com
-        vcom_W[:] = vcom
+        p_B_W, quat_W_B, vel6, com_W, vcom_W = r
+        for i in range(len(qpos)):
+            dq[:] = qpos[i]
+            dv[:] = qvel[i]
+            passes(vel6[i])
+            p_B_W[i] = xpos
+            quat_W_B[i] = xquat
+            com_W[i] = com
+            vcom_W[i] = vcom
 
 
 class _Readout(NamedTuple):
@@ -180,12 +199,6 @@ class TruthTape:
         """The ground truth of every recorded row: a BodyTruth of (n, ...) arrays, each row
         what :func:`read_body_truth` gives at that state."""
         m, n, ids = self.model, self.n, self.ids
-        data = mujoco.MjData(m)
-        into = _Kinematics(m, data, ids).into
         r = _Readout.empty(n)
-        qpos, qvel = data.qpos, data.qvel
-        for q, qd, row in zip(self.qpos[:n], self.qvel[:n], zip(*r, strict=True), strict=True):
-            qpos[:] = q
-            qvel[:] = qd
-            into(*row)
+        _Kinematics(m, mujoco.MjData(m), ids).rows_into(self.qpos[:n], self.qvel[:n], r)
         return _body_truth(m, ids, r, self.qpos[:n, ids.limb_qpos], self.foot_force_W[:n])

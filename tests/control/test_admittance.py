@@ -379,3 +379,19 @@ def test_own_inertia_input_carries_the_steps_acceleration(
     np.testing.assert_array_equal(u[3:], q_W[3:])
     if K == 0.0 and C == 0.0:
         np.testing.assert_allclose(u[:3], q_W[:3] * m / (m + m_extra), rtol=1e-12)
+
+
+def test_own_inertia_follows_set_params() -> None:
+    """with_own_inertia after set_params uses the new parameters' step (its kept rows are
+    rebuilt): bit for bit the input of a controller built with them, at the same state."""
+    p1 = AdmittanceParams([2.0] * 3 + [1.0] * 3, [0.0] * 6, [0.0] * 6)
+    p2 = AdmittanceParams([5.0] * 3 + [1.0] * 3, [300.0] * 3 + [0.0] * 3, [20.0] * 3 + [0.0] * 3)
+    changed, fresh = AdmittanceController(p1, DT, "exact"), AdmittanceController(p2, DT, "exact")
+    changed.set_params(p2)
+    q_W = np.array([3.0, -1.0, 2.0, 0.1, 0.2, 0.3])
+    for ctl in (changed, fresh):
+        ctl.reset(np.zeros(3), IDENTITY, np.array([0.2, -0.1, 0.05, 0.0, 0.0, 0.0]))
+        ctl.step(q_W)
+    u = changed.with_own_inertia(q_W, 1.5)
+    np.testing.assert_array_equal(u, fresh.with_own_inertia(q_W, 1.5))
+    assert not np.array_equal(u, AdmittanceController(p1, DT, "exact").with_own_inertia(q_W, 1.5))

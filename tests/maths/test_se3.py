@@ -83,3 +83,15 @@ def test_bad_shapes_are_refused() -> None:
         SE3(np.eye(3), np.zeros(4))
     with pytest.raises(ValueError, match="from_matrix"):
         SE3.from_matrix(np.eye(3))
+
+
+def test_of_float_arrays_is_the_checked_pose_sharing_the_arrays():
+    """SE3.of_float_arrays gives the pose SE3() gives, on the very arrays passed (views of
+    a kernel's block stay views), and composes like it."""
+    block = np.arange(12, dtype=float).reshape(3, 4) / 7.0
+    R, p = block[:, :3], block[:, 3]
+    fast, checked = SE3.of_float_arrays(R, p), SE3(R, p)
+    assert fast.R is R and fast.p is p
+    np.testing.assert_array_equal(fast.as_matrix(), checked.as_matrix())
+    other = SE3(np.eye(3)[[1, 2, 0]], np.array([0.1, -0.2, 0.3]))
+    np.testing.assert_array_equal((fast @ other).as_matrix(), (checked @ other).as_matrix())
