@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 
 from app.config import Config, to_yaml
-from app.control.emulation import EmulationController
+from app.control.emulation import ControllerOutput, EmulationController
 from app.control.safety import SafetyInputs
 from app.control.schedule import Schedule
 from app.errors import EmulatorError
 from app.model.emulated import check_reference_body, emulated_body
 from app.model.start_pose import default_start
-from app.types.rig import Rig
+from app.types.rig import ArmState, Rig, RigTruth
 from app.types.telemetry import BodyTruth, CycleRecord, Event
 
 _ZERO7 = np.zeros(7)
@@ -261,6 +261,53 @@ class Session:
 
     def step(self) -> CycleRecord:
         """Run one control cycle and advance the rig (and reference world) by dt."""
+        t, raw, arm, out, truth, ref = self._cycle()
+        sup = self.controller.safety
+        rec = CycleRecord(
+            t_s=t,
+            wrench_raw_S=raw,
+            wrench_comp_B_W=out.wrench_comp_B_W,
+            q_arm_rad=arm.q_rad,
+            qd_arm_rad_s=arm.qd_rad_s,
+            qd_cmd_rad_s=out.qd_cmd_rad_s,
+            p_tip_W=out.T_W_B.p,
+            quat_W_tip=out.quat_W_B,
+            dx=out.dx,
+            v=out.v_W,
+            twist_cmd_W=out.twist_cmd_W,
+            safety_state=sup.state.name,
+            safety_reason=sup.reason,
+            truth=truth.robot if truth else None,
+            reference=ref,
+            q_arm_true_rad=truth.q_arm_rad if truth else None,
+            extra=out.extra,
+        )
+        if self.recorder is not None:
+            self.recorder.write_cycle(rec)
+        if self.keep_history:
+            self.history.add(rec)
+        self._next_cycle()
+        return rec
+
+    def step_unrecorded(self) -> tuple[float, np.ndarray]:
+        """The cycle :meth:`step` runs, without building its record, for a session that
+        neither logs, keeps nor reads the truth of its cycles (a plan preview's free run,
+        which tapes the rig itself) -> (cycle time [s], raw F/T wrench (6,) [N, N m])."""
+        if self.recorder is not None or self.keep_history or self.truth_every_cycle:
+            raise EmulatorError(
+                "step_unrecorded: this session logs, keeps or reads the truth of its "
+                "cycles; run step()"
+            )
+        t, raw, *_ = self._cycle()
+        self._next_cycle()
+        return t, raw
+
+    def _cycle(
+        self,
+    ) -> tuple[float, np.ndarray, ArmState, ControllerOutput, RigTruth | None, BodyTruth | None]:
+        """One control cycle: inputs, controller, command, the rig (and reference world)
+        advanced by dt -> (t [s], raw wrench, arm state, controller output, rig truth,
+        reference truth)."""
         if not self._started:
             self.start()
         t = self.t_s
@@ -288,33 +335,11 @@ class Session:
                 self._pulse_to_reference = False
             self.reference.step(self.dt)
             ref = self.reference.truth()
-        sup = self.controller.safety
-        rec = CycleRecord(
-            t_s=t,
-            wrench_raw_S=raw,
-            wrench_comp_B_W=out.wrench_comp_B_W,
-            q_arm_rad=arm.q_rad,
-            qd_arm_rad_s=arm.qd_rad_s,
-            qd_cmd_rad_s=out.qd_cmd_rad_s,
-            p_tip_W=out.T_W_B.p,
-            quat_W_tip=out.quat_W_B,
-            dx=out.dx,
-            v=out.v_W,
-            twist_cmd_W=out.twist_cmd_W,
-            safety_state=sup.state.name,
-            safety_reason=sup.reason,
-            truth=truth.robot if truth else None,
-            reference=ref,
-            q_arm_true_rad=truth.q_arm_rad if truth else None,
-            extra=out.extra,
-        )
-        if self.recorder is not None:
-            self.recorder.write_cycle(rec)
-        if self.keep_history:
-            self.history.add(rec)
+        return t, raw, arm, out, truth, ref
+
+    def _next_cycle(self) -> None:
         self.cycle += 1
         self.t_s = self.schedule.t_begin + self.cycle * self.dt
-        return rec
 
     def finish(self, reason: str = "experiment finished") -> None:
         """Stop the arm and close the safety supervisor's run."""

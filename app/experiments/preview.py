@@ -198,9 +198,9 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
                 q = targets[c]
                 rig.set_limb_targets(q)
                 session.controller.set_limb_posture(q)
-            rec = session.step()
-            if rec.t_s >= 0.0:
-                t_s[tape.n], wrench_S[tape.n] = rec.t_s, rec.wrench_raw_S
+            t, raw_S = session.step_unrecorded()
+            if t >= 0.0:
+                t_s[tape.n], wrench_S[tape.n] = t, raw_S
                 tape.record(rig.data)
             if session.controller.safety.state.name == "FAULT":
                 break

@@ -6,6 +6,7 @@ import pytest
 
 from app import config
 from app.engine.session import Session
+from app.errors import EmulatorError
 
 
 def _run_into_emulation(s: Session, after_s: float = 0.02) -> list:
@@ -66,3 +67,22 @@ def test_reading_the_truth_changes_no_physics(experiment: str, until_s: float):
             states.append(np.r_[data.qpos, data.qvel, r.wrench_raw_S, r.qd_cmd_rad_s])
         runs.append(np.array(states))
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_unrecorded_steps_are_the_recorded_ones():
+    """step_unrecorded runs the cycle step() runs: through settling, launch and emulation
+    the same cycle times and raw wrenches and the same testbed state, bit for bit; a
+    session that keeps its history refuses it (its records would be missing)."""
+    cfg = config.load("astro_landing", ["experiment.reference=false"])
+    recorded = Session(cfg, keep_history=False, truth_every_cycle=False)
+    unrecorded = Session(cfg, keep_history=False, truth_every_cycle=False)
+    recs = _run_into_emulation(recorded)
+    unrecorded.start()
+    got = [unrecorded.step_unrecorded() for _ in recs]
+    assert unrecorded.controller.mode == "emulate"
+    assert [t for t, _ in got] == [r.t_s for r in recs]
+    np.testing.assert_array_equal([w for _, w in got], [r.wrench_raw_S for r in recs])
+    np.testing.assert_array_equal(unrecorded.rig.data.qpos, recorded.rig.data.qpos)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(unrecorded.rig.data.qvel, recorded.rig.data.qvel)  # type: ignore[attr-defined]
+    with pytest.raises(EmulatorError, match="step_unrecorded"):
+        Session(cfg).step_unrecorded()
