@@ -114,6 +114,16 @@ def _check_discretization(discretization: str) -> None:
         )
 
 
+_EXPM_KEPT: dict[tuple[bytes, bytes, bytes, float], np.ndarray] = {}
+"""exp of each axis' augmented matrix (6, 3, 3), by (m, K, C, dt) (:func:`update_matrices`).
+Kept because scipy's expm solves through OpenBLAS's threaded getrs, whatever the size: each
+call wakes a BLAS thread that then spins for tens of ms (measured: 45-110 ms of CPU per
+session built, a tenth of a 10 s plan's emulation preview on two cores); the sessions,
+previews and executions of one configuration share one."""
+_EXPM_KEEP = 256
+"""How many parameter sets _EXPM_KEPT holds (a live ramp adds one per re-discretization)."""
+
+
 def update_matrices(
     params: AdmittanceParams, dt: float, discretization: Discretization
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -129,12 +139,19 @@ def update_matrices(
         phi[:, 0, 1] = dt * phi[:, 1, 1]
         gamma = np.stack([dt * dt / m, dt / m], axis=1)
         return phi, gamma
-    aug = np.zeros((6, 3, 3))
-    aug[:, 0, 1] = dt
-    aug[:, 1, 0] = -dt * K / m
-    aug[:, 1, 1] = -dt * C / m
-    aug[:, 1, 2] = dt / m
-    e = expm(aug)
+    key = (np.asarray(m, float).tobytes(), np.asarray(K, float).tobytes(),
+           np.asarray(C, float).tobytes(), dt)  # fmt: skip
+    e = _EXPM_KEPT.get(key)
+    if e is None:
+        aug = np.zeros((6, 3, 3))
+        aug[:, 0, 1] = dt
+        aug[:, 1, 0] = -dt * K / m
+        aug[:, 1, 1] = -dt * C / m
+        aug[:, 1, 2] = dt / m
+        e = expm(aug)
+        if len(_EXPM_KEPT) >= _EXPM_KEEP:
+            _EXPM_KEPT.clear()
+        _EXPM_KEPT[key] = e
     phi, gamma = e[:, :2, :2].copy(), e[:, :2, 2].copy()
     free = K == 0.0  # exact structural values (momentum conservation to the last bit)
     phi[free, 0, 0], phi[free, 1, 0] = 1.0, 0.0

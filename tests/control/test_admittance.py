@@ -16,6 +16,7 @@ from app.control.admittance import (
     check_stable,
     ramp_params,
     spectral_radius,
+    update_matrices,
 )
 from app.errors import ControllerError
 from app.maths.rotations import quat_exp, quat_mul
@@ -395,3 +396,21 @@ def test_own_inertia_follows_set_params() -> None:
     u = changed.with_own_inertia(q_W, 1.5)
     np.testing.assert_array_equal(u, fresh.with_own_inertia(q_W, 1.5))
     assert not np.array_equal(u, AdmittanceController(p1, DT, "exact").with_own_inertia(q_W, 1.5))
+
+
+def test_kept_exact_matrices_are_fresh_ones_and_not_shared():
+    """update_matrices gives the same Phi, Gamma bit for bit whether its expm was kept from
+    an earlier call or computed now (the kept one cleared), and a caller changing what it
+    got changes nothing the next caller gets."""
+    from app.control import admittance
+
+    p = AdmittanceParams([3.0] * 3 + [0.5] * 3, [200.0] * 3 + [1.0] * 3, [9.0] * 3 + [0.2] * 3)
+    first = update_matrices(p, DT, "exact")
+    first[0][:] = 0.0  # a caller scribbling on its copy
+    first[1][:] = 0.0
+    kept = update_matrices(p, DT, "exact")
+    admittance._EXPM_KEPT.clear()
+    fresh = update_matrices(p, DT, "exact")
+    for a, b in zip(kept, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert fresh[0].any() and fresh[1].any()
