@@ -114,6 +114,16 @@ def _check_discretization(discretization: str) -> None:
         )
 
 
+_EXPM_KEPT: dict[tuple[bytes, bytes, bytes, float], np.ndarray] = {}
+"""exp of each axis' augmented matrix (6, 3, 3), by (m, K, C, dt) (:func:`update_matrices`).
+Kept because scipy's expm solves through OpenBLAS's threaded getrs, whatever the size: each
+call wakes a BLAS thread that then spins for tens of ms (measured: 45-110 ms of CPU per
+session built, a tenth of a 10 s plan's emulation preview on two cores); the sessions,
+previews and executions of one configuration share one."""
+_EXPM_KEEP = 256
+"""How many parameter sets _EXPM_KEPT holds (a live ramp adds one per re-discretization)."""
+
+
 def update_matrices(
     params: AdmittanceParams, dt: float, discretization: Discretization
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -129,12 +139,19 @@ def update_matrices(
         phi[:, 0, 1] = dt * phi[:, 1, 1]
         gamma = np.stack([dt * dt / m, dt / m], axis=1)
         return phi, gamma
-    aug = np.zeros((6, 3, 3))
-    aug[:, 0, 1] = dt
-    aug[:, 1, 0] = -dt * K / m
-    aug[:, 1, 1] = -dt * C / m
-    aug[:, 1, 2] = dt / m
-    e = expm(aug)
+    key = (np.asarray(m, float).tobytes(), np.asarray(K, float).tobytes(),
+           np.asarray(C, float).tobytes(), dt)  # fmt: skip
+    e = _EXPM_KEPT.get(key)
+    if e is None:
+        aug = np.zeros((6, 3, 3))
+        aug[:, 0, 1] = dt
+        aug[:, 1, 0] = -dt * K / m
+        aug[:, 1, 1] = -dt * C / m
+        aug[:, 1, 2] = dt / m
+        e = expm(aug)
+        if len(_EXPM_KEPT) >= _EXPM_KEEP:
+            _EXPM_KEPT.clear()
+        _EXPM_KEPT[key] = e
     phi, gamma = e[:, :2, :2].copy(), e[:, :2, 2].copy()
     free = K == 0.0  # exact structural values (momentum conservation to the last bit)
     phi[free, 0, 0], phi[free, 1, 0] = 1.0, 0.0
@@ -240,6 +257,7 @@ class AdmittanceController:
         self._discretization: Discretization = discretization
         self._rotation = bool(rotation)
         self._M = self._build_matrix(params)
+        self._velocity_rows = self._rows_of(self._M)
         self._params = params
         self._mK = np.concatenate([params.m, params.K])
         self._u = np.zeros(18)  # [dx (6), v (6), q (6)]
@@ -345,12 +363,20 @@ class AdmittanceController:
         (with K = C = 0: :math:`q = q_W\, m/(m + m_e)`). The body then moves as one of mass
         :math:`m + m_e` driven by ``q_W``, with no lag on the added inertia."""
         q = np.array(q_W, dtype=float)
-        M, u, dt = self._M, self._u, self._dt
-        for i in range(_N_LIN):
-            r = 6 + i
-            free = M[r, i] * u[i] + (M[r, r] - 1.0) * u[r]
-            q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * M[r, 12 + i] / dt)
+        u, dt = self._u.tolist(), self._dt
+        for i, (phi_10, phi_11_1, gamma_1) in enumerate(self._velocity_rows):
+            free = phi_10 * u[i] + phi_11_1 * u[6 + i]
+            q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * gamma_1 / dt)
         return q
+
+    @staticmethod
+    def _rows_of(M: np.ndarray) -> tuple[tuple[float, float, float], ...]:
+        """(Phi_10, Phi_11 - 1, Gamma_1) of each translational axis' velocity row of M
+        (:meth:`with_own_inertia`'s constants, as floats)."""
+        return tuple(
+            (float(M[6 + i, i]), float(M[6 + i, 6 + i] - 1.0), float(M[6 + i, 12 + i]))
+            for i in range(_N_LIN)
+        )
 
     def set_params(self, params: AdmittanceParams) -> None:
         """Swap parameters; validated and stability-checked first (a refusal changes nothing).
@@ -360,6 +386,7 @@ class AdmittanceController:
         """
         M = self._build_matrix(params)
         self._M = M
+        self._velocity_rows = self._rows_of(M)
         self._params = params
         self._mK = np.concatenate([params.m, params.K])
         self._energy_J = None

@@ -16,6 +16,7 @@ from app.control.admittance import (
     check_stable,
     ramp_params,
     spectral_radius,
+    update_matrices,
 )
 from app.errors import ControllerError
 from app.maths.rotations import quat_exp, quat_mul
@@ -381,3 +382,37 @@ def test_own_inertia_input_carries_the_steps_acceleration(
     if K == 0.0 and C == 0.0:
         # atol: below the normal floats (q = 5e-324) the two roundings differ by an ulp
         np.testing.assert_allclose(u[:3], q_W[:3] * m / (m + m_extra), rtol=1e-12, atol=1e-300)
+
+
+def test_own_inertia_follows_set_params() -> None:
+    """with_own_inertia after set_params uses the new parameters' step (its kept rows are
+    rebuilt): bit for bit the input of a controller built with them, at the same state."""
+    p1 = AdmittanceParams([2.0] * 3 + [1.0] * 3, [0.0] * 6, [0.0] * 6)
+    p2 = AdmittanceParams([5.0] * 3 + [1.0] * 3, [300.0] * 3 + [0.0] * 3, [20.0] * 3 + [0.0] * 3)
+    changed, fresh = AdmittanceController(p1, DT, "exact"), AdmittanceController(p2, DT, "exact")
+    changed.set_params(p2)
+    q_W = np.array([3.0, -1.0, 2.0, 0.1, 0.2, 0.3])
+    for ctl in (changed, fresh):
+        ctl.reset(np.zeros(3), IDENTITY, np.array([0.2, -0.1, 0.05, 0.0, 0.0, 0.0]))
+        ctl.step(q_W)
+    u = changed.with_own_inertia(q_W, 1.5)
+    np.testing.assert_array_equal(u, fresh.with_own_inertia(q_W, 1.5))
+    assert not np.array_equal(u, AdmittanceController(p1, DT, "exact").with_own_inertia(q_W, 1.5))
+
+
+def test_kept_exact_matrices_are_fresh_ones_and_not_shared():
+    """update_matrices gives the same Phi, Gamma bit for bit whether its expm was kept from
+    an earlier call or computed now (the kept one cleared), and a caller changing what it
+    got changes nothing the next caller gets."""
+    from app.control import admittance
+
+    p = AdmittanceParams([3.0] * 3 + [0.5] * 3, [200.0] * 3 + [1.0] * 3, [9.0] * 3 + [0.2] * 3)
+    first = update_matrices(p, DT, "exact")
+    first[0][:] = 0.0  # a caller scribbling on its copy
+    first[1][:] = 0.0
+    kept = update_matrices(p, DT, "exact")
+    admittance._EXPM_KEPT.clear()
+    fresh = update_matrices(p, DT, "exact")
+    for a, b in zip(kept, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert fresh[0].any() and fresh[1].any()
