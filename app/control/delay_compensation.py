@@ -287,6 +287,7 @@ class ForcePredictor:
         body_mass_kg: float | None = None,
         noise_floor_N: float = 0.0,
         noise_window_s: float = NOISE_WINDOW_S,
+        compiled: bool = False,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
@@ -309,7 +310,10 @@ class ForcePredictor:
         removing :math:`m_p \\hat a` there adds only the acceleration estimate's error (an
         arm whose accelerations the sensor does not see, e.g. the fake rig's, would push
         the virtual body with it). noise_window_s: span of that mean [s] (>= dt; one
-        sample: the gate of the sample alone)."""
+        sample: the gate of the sample alone). compiled: step with
+        :func:`app.control.kernels.force_predictor_step` (the same maths on ring buffers,
+        compiled) instead of the reference below (:meth:`sensed` then stays the
+        reference's, unused by the step)."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if not (noise_window_s >= dt and math.isfinite(noise_window_s)):
@@ -339,8 +343,7 @@ class ForcePredictor:
         r"""Contact stiffness per unit stiffness of the measured force, :math:`M/(M - m_p)`
         (module docstring); None: the contact-force estimate is regressed."""
         self.eps_m2 = window * (window * window - 1) / 12.0 * (V_FLOOR_M_S * dt) ** 2
-        self.k_N_m: tuple[float, ...] = (0.0, 0.0, 0.0)
-        """Contact stiffness estimate of the last step, per translational axis [N/m]."""
+        self._k: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._f: deque[tuple[float, float, float]] = deque(
             maxlen=self.pairing_steps - self.delay_steps + 1
         )
@@ -355,6 +358,33 @@ class ForcePredictor:
         )
         self._noise_sum = [0.0, 0.0, 0.0]
         """Sum of the measured forces in ``_noise`` per axis [N]."""
+        self._compiled = bool(compiled)
+        if self._compiled:
+            kernels.load()
+            self._hist = np.zeros((self.pairing_steps + 1, 9))
+            self._win = np.zeros((window, 9))
+            self._noise_ring = np.zeros((self._noise.maxlen or 1, 3))
+            self._state = np.zeros(kernels.FP_STATE)
+            self._params = np.zeros(kernels.FP_PARAMS)
+            par = self._params
+            par[kernels.FP_MASS] = self.m_p
+            par[kernels.FP_THRESHOLD] = self.contact_threshold_N
+            par[kernels.FP_FLOOR] = self.noise_floor_N
+            par[kernels.FP_GAIN] = 0.0 if self.force_gain is None else self.force_gain
+            par[kernels.FP_EPS] = self.eps_m2
+            par[kernels.FP_INV_DT] = 1.0 / self.dt
+            par[kernels.FP_DELAY] = self.delay_steps
+            par[kernels.FP_AGE] = age
+            self._no_accel = np.zeros(3)
+
+    @property
+    def k_N_m(self) -> tuple[float, ...]:
+        """Contact stiffness estimate of the last full window, per translational axis
+        [N/m]."""
+        if self._compiled:
+            k = self._state[kernels.FP_K : kernels.FP_K + 3]
+            return (float(k[0]), float(k[1]), float(k[2]))
+        return self._k
 
     def reset(self) -> None:
         """Forget the history (emulation starts; the first cycles pass the wrench through)."""
@@ -362,7 +392,9 @@ class ForcePredictor:
             d.clear()
         self._noise_sum = [0.0, 0.0, 0.0]
         self._v_prev = None
-        self.k_N_m = (0.0, 0.0, 0.0)
+        self._k = (0.0, 0.0, 0.0)
+        if self._compiled:
+            self._state[:] = 0.0
 
     def sensed(self, f: Sequence[float]) -> tuple[bool, bool, bool]:
         r"""Whether the sensor senses a force on each translational axis at the measured
@@ -439,6 +471,18 @@ class ForcePredictor:
         a_tip_W: B's acceleration ``accel_age_steps`` old [m/s^2] (the encoder smoother's);
         None: the difference of v_tip_W over the cycle.
         """
+        if self._compiled:
+            w_out = np.empty(6)
+            kernels.force_predictor_step(
+                np.ascontiguousarray(wrench_W, dtype=float),
+                np.ascontiguousarray(v_tip_W, dtype=float),
+                np.ascontiguousarray(p_tip_W, dtype=float),
+                np.ascontiguousarray(p_target_W, dtype=float),
+                self._no_accel if a_tip_W is None else np.ascontiguousarray(a_tip_W, dtype=float),
+                a_tip_W is not None, self._hist, self._win, self._noise_ring, self._state,
+                self._params, w_out,
+            )  # fmt: skip
+            return w_out
         a = self._acceleration(v_tip_W, a_tip_W)
         f = wrench_W.tolist() if isinstance(wrench_W, np.ndarray) else list(wrench_W)
         self._f.append((f[0], f[1], f[2]))
@@ -459,6 +503,6 @@ class ForcePredictor:
         k = tuple(  # in contact: the measured force too (acceleration noise is not contact)
             self._stiffness(i) if abs(fc[i]) > th and abs(fo[i]) > th else 0.0 for i in range(3)
         )
-        self.k_N_m = k
+        self._k = k
         out = [fc[i] - k[i] * (float(p_target_W[i]) - xo[i]) for i in range(3)]
         return np.array((out[0], out[1], out[2], f[3], f[4], f[5]))

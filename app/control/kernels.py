@@ -10,9 +10,9 @@ arrays, writing into arrays the caller owns:
 0. :func:`smoother_update`: the joint accelerations at the F/T sample's age;
 1. :func:`front_end`: forward kinematics (the DH chain), the mount's sensor and base
    poses, the compensated contact wrench at B, the Jacobian of B and B's quaternion;
-2. :func:`passivity_step`: the passivity observer and controller (the force predictor
-   stays Python); :func:`admittance_step`: eq. (1)'s linear step and the orientation
-   update;
+2. :func:`passivity_step`: the passivity observer and controller;
+   :func:`force_predictor_step`: the force predictor; :func:`admittance_step`: eq. (1)'s
+   linear step and the orientation update;
 3. :func:`track_ik`: the tracking twist and the differential IK with its limits;
 4. :func:`limits_hold`: the safety supervisor's array checks (its messages stay Python).
 
@@ -712,6 +712,137 @@ def passivity_step(
     return True
 
 
+FP_STEPS = 0
+"""force_predictor_step state: samples since the reset (the history ring's count), ..."""
+FP_PAIRED = 1
+"""... paired samples since the reset (the window's and the noise window's count), ..."""
+FP_HAS_V = 2
+FP_V_PREV = 3
+"""... whether a previous tip velocity is held, and it (3) [m/s], ..."""
+FP_K = 6
+"""... the contact stiffness estimate of the last full window (3) [N/m], ..."""
+FP_NOISE_SUM = 9
+"""... and the sum of the measured forces in the noise window (3) [N]."""
+FP_STATE = 12
+
+FP_MASS = 0
+FP_THRESHOLD = 1
+FP_FLOOR = 2
+FP_GAIN = 3
+FP_EPS = 4
+FP_INV_DT = 5
+FP_DELAY = 6
+FP_AGE = 7
+"""force_predictor_step parameters: payload mass [kg], contact threshold [N], noise floor
+[N], force gain (0: the contact-force estimate is regressed), eps [m^2], 1/dt [1/s],
+sensor delay and acceleration age [cycles] (the pairing age is the history's length - 1)."""
+FP_PARAMS = 8
+
+
+@njit(cache=True, error_model="numpy")
+def force_predictor_step(
+    wrench_W: np.ndarray,
+    v_tip_W: np.ndarray,
+    p_tip_W: np.ndarray,
+    p_target_W: np.ndarray,
+    a_tip_W: np.ndarray,
+    has_a: bool,
+    hist: np.ndarray,
+    win: np.ndarray,
+    noise: np.ndarray,
+    state: np.ndarray,
+    par: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """ForcePredictor.step into out (6,): hist (pairing + 1, 9) rings B's force, acceleration
+    and position per sample, win (window, 9) the window's F_c, F_m and x, noise (n, 3) the
+    noise window's forces, state (FP_STATE,), par (FP_PARAMS,). has_a False: a_tip_W is
+    ignored and the difference of v_tip_W over the cycle is used."""
+    mp, th, floor = par[FP_MASS], par[FP_THRESHOLD], par[FP_FLOOR]
+    n_hist = hist.shape[0]
+    pairing = n_hist - 1
+    s = int(state[FP_STEPS])
+    row = s % n_hist
+    if has_a:
+        for i in range(3):
+            hist[row, 3 + i] = a_tip_W[i]
+    else:
+        inv = par[FP_INV_DT]
+        fresh = state[FP_HAS_V] == 0.0
+        for i in range(3):
+            pv = v_tip_W[i] if fresh else state[FP_V_PREV + i]
+            state[FP_V_PREV + i] = v_tip_W[i]
+            hist[row, 3 + i] = (v_tip_W[i] - pv) * inv
+        state[FP_HAS_V] = 1.0
+    for i in range(3):
+        hist[row, i] = wrench_W[i]
+        hist[row, 6 + i] = p_tip_W[i]
+    s += 1
+    state[FP_STEPS] = s
+    for i in range(3, 6):
+        out[i] = wrench_W[i]
+    if s <= pairing:  # not yet a paired instant: the gate of the sample alone
+        for i in range(3):
+            f = wrench_W[i]
+            out[i] = f + mp * hist[row, 3 + i] if abs(f) > floor else f
+        return
+    newest = s - 1
+    r_f = (newest - (pairing - int(par[FP_DELAY]))) % n_hist
+    r_a = (newest - (pairing - int(par[FP_AGE]))) % n_hist
+    r_x = (newest - pairing) % n_hist
+    n_noise = noise.shape[0]
+    c = int(state[FP_PAIRED])
+    slot = c % n_noise
+    if c >= n_noise:
+        for i in range(3):
+            state[FP_NOISE_SUM + i] -= noise[slot, i]
+    for i in range(3):
+        noise[slot, i] = hist[r_f, i]
+        state[FP_NOISE_SUM + i] += hist[r_f, i]
+    floor_sum = floor * math.sqrt(min(c + 1, n_noise))
+    window = win.shape[0]
+    w_row = c % window
+    for i in range(3):
+        fo = hist[r_f, i]
+        sensed = abs(fo) > floor or abs(state[FP_NOISE_SUM + i]) > floor_sum
+        fc = fo + mp * hist[r_a, 3 + i] if sensed else fo
+        win[w_row, i] = fc
+        win[w_row, 3 + i] = fo
+        win[w_row, 6 + i] = hist[r_x, 6 + i]
+        out[i] = fc
+    c += 1
+    state[FP_PAIRED] = c
+    if c < window:
+        return
+    gain = par[FP_GAIN]
+    col = 0 if gain == 0.0 else 3  # F_c or F_m regressed
+    for i in range(3):
+        fc, fo, xo = win[w_row, i], win[w_row, 3 + i], win[w_row, 6 + i]
+        k = 0.0
+        if abs(fc) > th and abs(fo) > th:  # in contact: the measured force too
+            fm = 0.0
+            xm = 0.0
+            for j in range(window):
+                fm += win[(c + j) % window, col + i]
+            for j in range(window):
+                xm += win[(c + j) % window, 6 + i]
+            fm /= window
+            xm /= window
+            sxx = 0.0
+            sxf = 0.0
+            for j in range(window):
+                r = (c + j) % window
+                d = win[r, 6 + i] - xm
+                sxx += d * d
+                sxf += d * (win[r, col + i] - fm)
+            k = -sxf / (sxx + par[FP_EPS])
+            if 0.0 > k:  # as max(k, 0.0): a contact never pulls (NaN kept)
+                k = 0.0
+            k *= 1.0 if gain == 0.0 else gain
+        state[FP_K + i] = k
+        out[i] = fc - k * (p_target_W[i] - xo)
+
+
 # ---------------------------------------------------------------------- safety
 
 SAFETY_WRENCH = 0
@@ -786,6 +917,10 @@ def load() -> None:
     track_ik(q, front, virt, params, np.zeros(TRACK_SIZE))
     passivity_step(raw, raw, np.zeros((2, 6)), np.zeros(PC_STATE), raw, 1e-3, 0.0, 0.5, 0.0,
                    np.zeros(6))  # fmt: skip
+    v3 = np.zeros(3)
+    ring = np.zeros((2, 9))
+    force_predictor_step(raw, v3, v3, v3, v3, False, ring, ring.copy(), np.zeros((1, 3)),
+                         np.zeros(FP_STATE), np.zeros(FP_PARAMS), raw.copy())  # fmt: skip
     lim = np.zeros(SAFETY_SIZE)
     for p_F in (np.zeros(3), front[FRONT_F:FRONT_S].reshape(3, 4)[:, 3]):  # both layouts
         limits_hold(raw, q, p_F, 0.0, q, lim)

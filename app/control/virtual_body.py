@@ -155,7 +155,7 @@ class AdmittanceInput:
     ) -> None:
         """payload: mass and CoM below the sensor (inertial term, predictor).
         m: (6,) virtual mass/inertia of eq. (1) (the passivity controller's damper).
-        compiled: the passivity controller's compiled step."""
+        compiled: the passivity controller's and the force predictor's compiled steps."""
         self.dt = cfg.loop.dt
         dc = cfg.controller.delay_compensation
         delay_s = (
@@ -178,6 +178,7 @@ class AdmittanceInput:
                 accel_age_steps=smoother_half_width(int(round(cfg.sensor.delay_s / self.dt))),
                 body_mass_kg=emulated_body(cfg).mass_kg,
                 noise_floor_N=predictor_noise_floor_N(cfg),
+                compiled=compiled,
             )
             if dc.mode == "predictor"
             else None

@@ -12,7 +12,7 @@ from app import config
 from app.control import kernels
 from app.control.admittance import AdmittanceController, AdmittanceParams
 from app.control.compiled_cycle import CompiledStages
-from app.control.delay_compensation import PassivityController
+from app.control.delay_compensation import ForcePredictor, PassivityController
 from app.control.emulation import EmulationController
 from app.control.ik import IKResult
 from app.control.joint_estimator import JointAccelerationSmoother
@@ -411,3 +411,53 @@ def test_passivity_step_matches_reference(seed, delay, threshold, cap):
         assert x.power_W == pytest.approx(y.power_W, rel=1e-12, abs=1e-12)
         assert x.net(e) == pytest.approx(y.net(e), rel=1e-12, abs=1e-12)
     assert damped > 0
+
+
+@SETTINGS
+@given(
+    seed=seeds,
+    delay=st.integers(0, 4),
+    age=st.sampled_from([None, 0, 2, 5]),
+    window=st.integers(2, 6),
+    body=st.sampled_from([None, 1.5, 14.6]),
+    noise_cycles=st.sampled_from([1, 3, 10]),
+)
+def test_force_predictor_matches_reference(seed, delay, age, window, body, noise_cycles):
+    """The force predictor compiled follows the reference step for step: the predicted
+    wrench and the stiffness estimate to 1e-12, over random sequences of wrenches (free
+    flight within and just above the noise floor, contact onsets through the contact
+    threshold, releases), tip velocities, positions and accelerations (or none: the
+    difference of the velocity), from the window's fill-up on and after a reset."""
+    rng = np.random.default_rng(seed)
+    dt, floor, th = 1e-3, 0.075, 0.5
+    ref, fast = (
+        ForcePredictor(dt, 1.1, delay, window, th, age, body, floor, noise_cycles * dt, compiled=c)
+        for c in (False, True)
+    )
+    x, v, k_true = rng.normal(0.0, 0.1, 3), rng.normal(0.0, 0.05, 3), rng.uniform(0, 4e4, 3)
+    weak_N = rng.choice([-1.0, 1.0], 3) * floor  # a steady weak force's direction
+    contact_k = sensed_mean = 0
+    for n in range(80):
+        if n == 45:
+            for fp in (ref, fast):
+                fp.reset()
+        v += rng.normal(0.0, 0.01, 3)
+        x += v * dt
+        phase = (n // 12) % 3  # free flight, contact, free flight near the floor
+        f = rng.normal(0.0, 0.03, 6)
+        if phase == 1:  # a spring along each axis, its force through the threshold
+            f[:3] += -k_true * rng.uniform(0.0, 3e-5, 3) * (n % 12)
+        elif phase == 2:
+            f[:3] += weak_N * rng.uniform(0.5, 1.5, 3)
+        a = None if age is None else rng.normal(0.0, 0.5, 3)
+        pose = np.zeros((3, 4))
+        pose[:, 3] = x  # B's position as a strided view, as of a pose
+        target = x + rng.normal(0.0, 1e-3, 3)
+        got = fast.step(f, v.tolist() if n % 5 == 0 else v, pose[:, 3], target, a)
+        want = ref.step(f, v, x.copy(), target, a)
+        _close(got, want)
+        _close(fast.k_N_m, ref.k_N_m)
+        contact_k += any(k > 0.0 for k in ref.k_N_m)
+        sensed_mean += bool(np.any((np.abs(f[:3]) < floor) & (got[:3] != f[:3])))
+    assert contact_k > 0
+    assert sensed_mean > 0 or noise_cycles == 1  # the window's mean senses a weak force
