@@ -5,8 +5,9 @@ Run from the repository root:
     python benchmarks/bench_cycle.py [--cycles 3000]
 
 Prints CPU µs per call of each part of one 1 kHz cycle (plant, ground truth, the controller's
-stages: input wrench, admittance input with the passivity observer, admittance step,
-tracking and IK; safety, recording), the whole cycle with and without the reference world,
+stages: input wrench, admittance input with the passivity observer and the force predictor
+(and the predictor alone), admittance step, tracking and IK; safety, recording), the whole
+cycle with and without the reference world,
 and their ratios to one bare ``mj_step`` measured in the same run. Its last lines are the
 figures of issue 12, each a ratio or a rate measured in this run:
 
@@ -198,10 +199,16 @@ def main() -> None:
         lambda: contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, ctl.payload), n
     )
     wrench = np.zeros(6)
-    parts["stage 2, admittance input (Python in both)"] = per_call_us(
+    parts["stage 2, admittance input (compiled kernels, Python glue)"] = per_call_us(
         lambda: ctl.virtual.inputs.wrench(wrench, virtual, ctl.admittance.energy(), measured),
         n,
     )
+    predictor = ctl.virtual.inputs.predictor
+    if predictor is not None:  # astro_landing's delay compensation
+        p_B, v_B = poses.T_W_B.p, np.zeros(3)
+        parts["stage 2,   of which force predictor (compiled)"] = per_call_us(
+            lambda: predictor.step(wrench, v_B, p_B, p_B, v_B), n
+        )
     parts["stage 2, admittance step (compiled)"] = per_call_us(
         lambda: ctl.admittance.step(wrench), n
     )
