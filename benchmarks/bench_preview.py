@@ -1,5 +1,6 @@
-"""Plan preview speed: the reference world (one mujoco.rollout) and the emulation (the
-simulated testbed and the controller, stepped in Python), beside real time and the aims.
+"""Plan preview speed: the reference world (mujoco.rollout, one physics step per control
+cycle while the robot is clear of the table) and the emulation (the simulated testbed and
+the controller, stepped in Python), beside real time and the aims.
 
 Previews a plan (default ``soft_landing``, 10 s) ``--repeat`` times per world and prints the
 median wall and CPU time of each, the plan's duration (its real time) over that time, the
@@ -8,8 +9,10 @@ from Python, ReferenceWorld.step) and the aim of issue 13: a 10 s plan in <= 0.5
 reference world, <= 2 s in emulation (scaled to the plan's duration), judged on CPU time
 because this machine is shared. The reference world is built once per configuration and
 kept (app.sim.landing_world.landing_world): its build is a row of its own, the previews
-reuse it. The last row is what ``mgemu preview PLAN`` spends: both worlds one after the
-other, then the checks.
+reuse it. The reference world is timed twice: in the world's own 0.5 ms steps throughout,
+and as the preview runs it (app.sim.cycle_rollout: one 1 ms step per cycle clear of the
+table; the share of such cycles is printed). The last row is what ``mgemu preview PLAN``
+spends: both worlds one after the other, then the checks.
 
     python benchmarks/bench_preview.py --plan soft_landing
 """
@@ -63,8 +66,8 @@ Row = tuple[Callable[[], object], str]
 
 
 def _rows(plan: Plan, cfg: Config, emulation: bool) -> dict[str, Row]:
-    """Label -> (what to time, the world whose aim applies, 'baseline', 'build' or
-    'whole'); cfg: the configuration the plan is previewed in."""
+    """Label -> (what to time, the world whose aim applies, 'baseline', 'build', 'steps'
+    or 'whole'); cfg: the configuration the plan is previewed in."""
     cfg_p = plan_config(plan, cfg)
     rows: dict[str, Row] = {
         "reference, mj_step loop in Python (baseline)": (
@@ -72,6 +75,10 @@ def _rows(plan: Plan, cfg: Config, emulation: bool) -> dict[str, Row]:
             "baseline",
         ),
         "reference world: build (once per config)": (lambda: LandingWorld(cfg_p), "build"),
+        "reference world, its own steps throughout": (
+            lambda: predict_reference(plan, cfg_p, coarse_steps=False),
+            "steps",
+        ),
         "reference world preview (mujoco.rollout)": (
             lambda: predict_reference(plan, cfg_p),
             "reference",
@@ -100,9 +107,12 @@ def main() -> None:
     cfg_p = plan_config(plan, cfg)
     real = plan.duration_s
     landing_world(cfg_p)  # the previews reuse the kept world, as the console's do
+    one_step = predict_reference(plan, cfg_p).one_step_cycles
+    assert one_step is not None
     print(
         f"plan {plan.name}: {real:g} s of plan time (its real time); median of {args.repeat} "
-        "runs; aims on CPU time"
+        f"runs; aims on CPU time; reference world: {100 * one_step.mean():.0f} % of the "
+        "cycles in one physics step"
     )
     base = None
     for label, (fn, world) in _rows(plan, cfg, not args.no_emulation).items():

@@ -5,7 +5,8 @@ Two predictions, neither touching a running rig (each in a world of its own):
 - **reference**: the robot truly free-floating in the asteroid's gravity (the landing
   finder's reference world, :class:`app.sim.landing_world.LandingWorld`, built once per
   configuration and kept: :func:`app.sim.landing_world.landing_world`), the plan's limb
-  targets as open-loop servo controls, one :func:`mujoco.rollout` call (C speed);
+  targets as open-loop servo controls, rolled out at C speed in one physics step per
+  control cycle while the robot is clear of the table (:mod:`app.sim.cycle_rollout`);
 - **emulation**: the simulated testbed (PA10 + F/T sensor + admittance controller, a fresh
   :class:`app.sim.testbed.SimRig` whatever ``cfg.rig`` says) stepped free-running, the
   targets applied each control cycle.
@@ -20,9 +21,7 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
-import mujoco
 import numpy as np
-from mujoco import rollout
 
 from app.config import Config, with_values
 from app.control.plan_schedule import limb_target_series
@@ -32,7 +31,8 @@ from app.maths.rotations import matrix_to_quat, rot_x, rot_y, rot_z
 from app.model.astro import rest_posture_rad
 from app.model.emulated import emulated_com_velocity
 from app.model.start_pose import default_start
-from app.sim.landing_world import landing_world, start_position_W
+from app.sim.cycle_rollout import cycle_models, roll_cycles
+from app.sim.landing_world import LandingWorld, landing_world, start_position_W
 from app.sim.testbed import SimRig
 from app.sim.truth import TruthTape
 from app.types.plan import Plan
@@ -82,28 +82,50 @@ def attitude_W_B(plan: Plan) -> np.ndarray:
 # --------------------------------------------------------------------------- reference
 
 
-def predict_reference(plan: Plan, cfg: Config) -> WorldRun:
-    """The plan in the free-floating reference world (one rollout), sampled every control
-    cycle."""
+class ReferenceInputs(NamedTuple):
+    """What the reference world rolls out for a plan."""
+
+    world: LandingWorld
+    state0: np.ndarray
+    """Full physics state at plan time 0 (app.sim.landing_world.STATE_SPEC)."""
+    ctrl: np.ndarray
+    """(n, nu) the world's controls, one row per control cycle."""
+    targets_rad: np.ndarray
+    """(n, 3 n_limbs) the limb servo targets of each cycle [rad]."""
+    t_s: np.ndarray
+    """(n,) plan time at the start of each cycle [s]."""
+
+
+def reference_inputs(plan: Plan, cfg: Config) -> ReferenceInputs:
+    """The plan's start state and per-cycle controls in the reference world (built once per
+    configuration and kept)."""
     world = landing_world(cfg)
-    m, placer = world.model, world.placer
+    m, ids = world.model, world.placer.ids
     rot = attitude_W_B(plan)
     p0 = start_position_W(cfg, rot, cfg.surface.tilt_deg, plan.approach.clearance_m)
     twist = np.r_[plan.approach.velocity_m_s, plan.approach.angular_velocity_rad_s]
     state0 = world.state_at(p0, matrix_to_quat(rot), twist)
-    sub, dt = cfg.loop.physics_substeps, cfg.loop.dt
-    n_cycles = int(round(plan.duration_s / dt))
-    t_cycles = np.arange(n_cycles) * dt
+    t_cycles = np.arange(int(round(plan.duration_s / cfg.loop.dt))) * cfg.loop.dt
     targets = limb_target_series(plan, t_cycles, rest_targets_rad(cfg))
-    ctrl = np.zeros((n_cycles, m.nu))
-    ctrl[:, placer.ids.limb_servos] = placer.ids.limb_controls(m, targets)
-    control = np.repeat(ctrl, sub, axis=0)[None]
-    st, se = rollout.rollout(m, mujoco.MjData(m), state0[None], control, nstep=n_cycles * sub)
-    st, se = st[0, sub - 1 :: sub], se[0, sub - 1 :: sub]  # the end of each control cycle
+    ctrl = np.zeros((len(t_cycles), m.nu))
+    ctrl[:, ids.limb_servos] = ids.limb_controls(m, targets)
+    return ReferenceInputs(world, state0, ctrl, targets, t_cycles)
+
+
+def predict_reference(plan: Plan, cfg: Config, *, coarse_steps: bool = True) -> WorldRun:
+    """The plan in the free-floating reference world, sampled every control cycle: in one
+    physics step per cycle while the robot is clear of the table, in the world's own steps
+    near and on it (app.sim.cycle_rollout; coarse_steps=False: the world's steps
+    throughout)."""
+    world, state0, ctrl, targets, t_cycles = reference_inputs(plan, cfg)
+    m, dt = world.model, cfg.loop.dt
+    models = cycle_models(world, cfg.loop.physics_substeps)
+    rolled = roll_cycles(models, state0, ctrl, coarse_steps=coarse_steps)
+    st, se = rolled.states, rolled.sensors
     vals = world.read(st, se)
     nq = m.nq
     free_q, free_v = 1 + int(m.jnt_qposadr[m.joint("astro_free").id]), 1 + nq
-    ids = placer.ids
+    ids = world.placer.ids
     return WorldRun(
         world="reference",
         t_s=t_cycles + dt,
@@ -119,6 +141,7 @@ def predict_reference(plan: Plan, cfg: Config) -> WorldRun:
         in_contact=(np.linalg.norm(vals["foot_force_W"], axis=-1) > 0).any(axis=-1)
         | (np.linalg.norm(vals["hull_force_W"], axis=-1) > 0),
         wrench_S=vals["wrench_S"],
+        one_step_cycles=rolled.coarse,
     )
 
 

@@ -55,6 +55,9 @@ class WorldRun:
     """(k, 3) emulation only, every 10 ms."""
     fault: str | None = None
     """Emulation: the safety supervisor's fault, None when it never stopped the run."""
+    one_step_cycles: np.ndarray | None = None
+    """(n,) bool, reference only: the cycle was one physics step, the robot clear of the
+    table (app.sim.cycle_rollout)."""
 
 
 def events_of(run: WorldRun) -> Events:

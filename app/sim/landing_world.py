@@ -107,7 +107,7 @@ class LandingWorld:
         self.body = body
         self.placer = ReferenceWorld(cfg, body.extra_mass_kg, body.extra_inertia_diag)
         self.n_feet = mjcf.n_feet(cfg)
-        self.model = self._model(cfg)
+        self.model = self.spec().compile()
         ref = self.placer.model
         if mujoco.mj_stateSize(ref, STATE_SPEC) != mujoco.mj_stateSize(self.model, STATE_SPEC):
             raise EmulatorError("LandingWorld: the read-out model's state differs from the world's")
@@ -135,9 +135,10 @@ class LandingWorld:
             names.append("contact_hull")
         return names + (["ft_force", "ft_torque"] if self.body.extra_mass_kg > 0 else [])
 
-    def _model(self, cfg: Config) -> mujoco.MjModel:
-        """The builder's reference world plus the read-out sensors."""
-        b = self.body
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh spec of the model: the builder's reference world plus the read-out
+        sensors."""
+        cfg, b = self.cfg, self.body
         spec = mjcf.reference_spec(cfg, b.extra_mass_kg, np.asarray(b.extra_inertia_diag))
         geom, body = mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_BODY
         contact = mujoco.mjtSensor.mjSENS_CONTACT
@@ -174,7 +175,7 @@ class LandingWorld:
                 spec.add_sensor(
                     name=name, type=typ, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site.name
                 )
-        return spec.compile()
+        return spec
 
     def variant(self, tilt_deg: float, friction: float, gravity_m_s2: float) -> mujoco.MjModel:
         """A copy of the model with the table tilted, its friction and gravity changed: the
