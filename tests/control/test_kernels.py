@@ -459,5 +459,8 @@ def test_force_predictor_matches_reference(seed, delay, age, window, body, noise
         _close(fast.k_N_m, ref.k_N_m)
         contact_k += any(k > 0.0 for k in ref.k_N_m)
         sensed_mean += bool(np.any((np.abs(f[:3]) < floor) & (got[:3] != f[:3])))
-    assert contact_k > 0
+    # The sequence drove a positive stiffness estimate: about 1 in 600 random sequences
+    # regress none (the spring's random scale per step); hypothesis counts those as not
+    # drawn, and fails the test (unsatisfiable) if none ever does.
+    assume(contact_k > 0)
     assert sensed_mean > 0 or noise_cycles == 1  # the window's mean senses a weak force
