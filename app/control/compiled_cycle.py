@@ -3,9 +3,10 @@
 :class:`CompiledStages` packs the constants of the arm, the mount, the payload and the IK
 once into the fixed arrays :mod:`app.control.kernels` reads, runs the front end (FK, mount
 poses, contact wrench, Jacobian of B) and the tracking + IK stage, and hands back the same
-:class:`~app.model.pa10.ArmFrames`, :class:`~app.model.mount.MountPoses` and
-:class:`~app.control.tracking.Tracking` the reference stages return (their arrays are
-views into one fresh block per stage and cycle: safe to keep).
+:class:`~app.model.pa10.ArmFrames`, :class:`~app.model.mount.MountPoses` (or the
+:class:`~app.model.mount.ArmPoses` they read) and :class:`~app.control.tracking.Tracking`
+the reference stages return (their arrays are views into one fresh block per stage and
+cycle: safe to keep; the front end makes each view when it is first read).
 """
 
 from __future__ import annotations
@@ -21,36 +22,72 @@ from app.maths.se3 import SE3
 from app.model.mount import Mount, MountPoses
 from app.model.pa10 import ArmFrames, PA10Kinematics
 
+_POSE_AT = (k.FRONT_F, k.FRONT_S, k.FRONT_B)
+"""Where the flange's, the sensor's and the base's (3, 4) rows start in a front-end block."""
+
 
 class FrontEnd:
-    """Stage 1's results for one cycle (views into the kernel's fresh output block)."""
+    """Stage 1's results for one cycle: views into the kernel's fresh output block, each
+    made when first read (a cycle reads a few of them: the preview reads no T_W_S), and an
+    :class:`~app.model.mount.ArmPoses` itself."""
 
-    __slots__ = ("block", "poses", "wrench_B_W", "J_B_W", "quat_W_B")
+    __slots__ = ("block", "_poses")
 
     def __init__(self, block: np.ndarray) -> None:
         """block: a :func:`~app.control.kernels.front_end` output (FRONT_SIZE,)."""
         self.block = block
         """The kernel's output block (read by stage 3's kernel)."""
-        F = block[k.FRONT_F : k.FRONT_S].reshape(3, 4)
-        S = block[k.FRONT_S : k.FRONT_B].reshape(3, 4)
-        B = block[k.FRONT_B : k.FRONT_WRENCH].reshape(3, 4)
-        pose = SE3.of_float_arrays
-        self.poses = MountPoses(
-            pose(F[:, :3], F[:, 3]), pose(S[:, :3], S[:, 3]), pose(B[:, :3], B[:, 3])
-        )
+        self._poses: list[SE3 | None] = [None, None, None]
+
+    def _pose(self, i: int) -> SE3:
+        """Pose i of the block's flange, sensor and base rows (3, 4), built once."""
+        T = self._poses[i]
+        if T is None:
+            at = _POSE_AT[i]
+            M = self.block[at : at + 12].reshape(3, 4)
+            T = self._poses[i] = SE3.of_float_arrays(M[:, :3], M[:, 3])
+        return T
+
+    @property
+    def T_W_F(self) -> SE3:
+        """Flange F in W."""
+        return self._pose(0)
+
+    @property
+    def T_W_S(self) -> SE3:
+        """Sensor tool face S in W."""
+        return self._pose(1)
+
+    @property
+    def T_W_B(self) -> SE3:
+        """Robot base B in W."""
+        return self._pose(2)
+
+    @property
+    def poses(self) -> MountPoses:
         """Flange, sensor and base poses in W."""
-        self.wrench_B_W = block[k.FRONT_WRENCH : k.FRONT_J]
+        return MountPoses(self.T_W_F, self.T_W_S, self.T_W_B)
+
+    @property
+    def wrench_B_W(self) -> np.ndarray:
         """(6,) compensated contact wrench at B in W [N, N m]."""
-        self.J_B_W = block[k.FRONT_J : k.FRONT_QUAT_B].reshape(6, k.N_JOINTS)
+        return self.block[k.FRONT_WRENCH : k.FRONT_J]
+
+    @property
+    def J_B_W(self) -> np.ndarray:
         """(6, 7) geometric Jacobian of B in W (stages 2 and 3)."""
-        self.quat_W_B = block[k.FRONT_QUAT_B : k.FRONT_SIZE]
-        """(4,) orientation of B in W (w, x, y, z), w >= 0: ``poses.T_W_B.quat()``."""
+        return self.block[k.FRONT_J : k.FRONT_QUAT_B].reshape(6, k.N_JOINTS)
+
+    @property
+    def quat_W_B(self) -> np.ndarray:
+        """(4,) orientation of B in W (w, x, y, z), w >= 0: ``T_W_B.quat()``."""
+        return self.block[k.FRONT_QUAT_B : k.FRONT_SIZE]
 
     @property
     def frames(self) -> ArmFrames:
         """Frames 0..7 of the arm in W (built on use: the cycle itself needs none)."""
         rows = self.block[k.FRONT_ROWS : k.FRONT_S].reshape(8, 3, 4)
-        return ArmFrames(rows[:7, :, 2], rows[:7, :, 3], self.poses.T_W_F, rows.reshape(8, 12))
+        return ArmFrames(rows[:7, :, 2], rows[:7, :, 3], self.T_W_F, rows.reshape(8, 12))
 
 
 def geometry_params(kin: PA10Kinematics, mount: Mount) -> np.ndarray:

@@ -42,7 +42,7 @@ from app.maths.rotations import quat_to_matrix
 from app.maths.se3 import SE3
 from app.model.astro import LimbStatics, rest_posture_rad
 from app.model.limb_gravity import limb_load_gravity_W
-from app.model.mount import MountPoses, mount_from_config, payload_in_sensor_frame
+from app.model.mount import ArmPoses, MountPoses, mount_from_config, payload_in_sensor_frame
 from app.model.pa10 import ArmFrames, PA10Kinematics
 from app.types.rig import ArmState, DriverHealth, WrenchSample
 
@@ -57,10 +57,8 @@ class ControllerOutput(NamedTuple):
     """(7,) joint velocity command after the safety gate [rad/s]."""
     wrench_comp_B_W: np.ndarray
     """(6,) compensated contact wrench at B in W [N, N m]."""
-    T_W_B: SE3
-    """Measured pose of B (the tracked tip) from forward kinematics."""
-    T_W_F: SE3
-    """Measured flange pose from forward kinematics."""
+    poses: ArmPoses
+    """Measured flange, sensor and base poses from forward kinematics."""
     quat_W_B: np.ndarray
     """(4,) orientation of B in W (w, x, y, z), w >= 0: ``T_W_B.quat()``, ready."""
     dx: np.ndarray
@@ -73,6 +71,16 @@ class ControllerOutput(NamedTuple):
     """False when safety zeroed the command."""
     passivity: PassivityReading | None
     """Passivity observer readout (None outside emulation)."""
+
+    @property
+    def T_W_B(self) -> SE3:
+        """Measured pose of B (the tracked tip)."""
+        return self.poses.T_W_B
+
+    @property
+    def T_W_F(self) -> SE3:
+        """Measured flange pose."""
+        return self.poses.T_W_F
 
     @property
     def extra(self) -> dict[str, float]:
@@ -309,7 +317,7 @@ class EmulationController:
         self,
         arm: ArmState,
         frames: ArmFrames | None,
-        poses: MountPoses,
+        poses: ArmPoses,
         qdd: np.ndarray | None,
         J_B_W: np.ndarray | None = None,
     ) -> ArmMeasurement:
@@ -320,12 +328,19 @@ class EmulationController:
         return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
 
     def update(
-        self, arm: ArmState, wrench: WrenchSample | None, health: DriverHealth, t_s: float
+        self,
+        arm: ArmState,
+        wrench: WrenchSample | None,
+        health: DriverHealth,
+        t_s: float,
+        observe: bool = True,
     ) -> ControllerOutput:
         """One control cycle from the measured joint state and the latest F/T sample.
 
         wrench None (no sample yet) reads as NaN: the safety gate faults on it. health:
         the drivers' link accounting (a simulated rig loses nothing). t_s: cycle time [s].
+        observe: run the passivity observer for its readout (telemetry; False: only in
+        mode 'passivity', where it feeds the controller, and ``passivity`` None).
         """
         raw = wrench.wrench_S if wrench is not None else _NO_WRENCH
         qdd = (
@@ -336,23 +351,24 @@ class EmulationController:
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
-            poses, w_B = front.poses, front.wrench_B_W
-            virtual = self.virtual.step(w_B, self._measurement(arm, None, poses, qdd, front.J_B_W))
+            poses: ArmPoses = front
+            w_B = front.wrench_B_W
+            meas = self._measurement(arm, None, poses, qdd, front.J_B_W)
+            virtual = self.virtual.step(w_B, meas, observe)
             tracking = stages.track(arm.q_rad, front, virtual)
             quat_W_B = front.quat_W_B
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd))
+            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd), observe)
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
             quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
             wrench_comp_B_W=w_B,
-            T_W_B=poses.T_W_B,
-            T_W_F=poses.T_W_F,
+            poses=poses,
             quat_W_B=quat_W_B,
             dx=virtual.dx,
             v_W=virtual.twist_W,

@@ -74,7 +74,7 @@ from app.control.wrench import PayloadModel
 from app.maths import rotations as rot
 from app.maths.se3 import SE3
 from app.model.emulated import emulated_body
-from app.model.mount import MountPoses
+from app.model.mount import ArmPoses
 from app.model.pa10 import ArmFrames, PA10Kinematics
 
 Mode = Literal["hold", "prescribed", "emulate"]
@@ -87,7 +87,7 @@ class ArmMeasurement(NamedTuple):
 
     frames: ArmFrames | None
     """Frames 0..7 of the arm in W (None: J_B_W is given)."""
-    poses: MountPoses
+    poses: ArmPoses
     """Flange, sensor and base poses in W."""
     qd_rad_s: np.ndarray
     """(7,) joint velocities [rad/s] (measured, or the joint-state estimator's)."""
@@ -226,16 +226,20 @@ class AdmittanceInput:
         virtual: VirtualStep,
         model_energy_J: float,
         arm: ArmMeasurement,
-    ) -> tuple[np.ndarray, PassivityReading]:
+        observe: bool = True,
+    ) -> tuple[np.ndarray, PassivityReading | None]:
         """(q (6,) [N, N m] at the virtual origin in W, the observer readout).
 
         virtual: the body before this step (its twist pairs with the wrench in the
-        observer).
+        observer). observe: run the passivity observer for its readout (telemetry); False:
+        only where it feeds the passivity controller (mode 'passivity'), the readout None.
         """
-        w_pc = self.pc.step(wrench_B_W, virtual.twist_W, model_energy_J)
-        reading = PassivityReading(
-            self.pc.observer.net(model_energy_J), model_energy_J, self.pc.beta_1_s
-        )
+        w_pc, reading = wrench_B_W, None
+        if observe or self.compensate_delay:
+            w_pc = self.pc.step(wrench_B_W, virtual.twist_W, model_energy_J)
+            reading = PassivityReading(
+                self.pc.observer.net(model_energy_J), model_energy_J, self.pc.beta_1_s
+            )
         p_W_B = arm.poses.T_W_B.p
         # One Jacobian of B serves the predictor and the inertial term (v = J qd, a = J qdd).
         J = arm.jacobian_B() if self.predictor is not None or self.inertial is not None else None
@@ -375,10 +379,13 @@ class VirtualBody:
 
     # ------------------------------------------------------------------ one cycle
 
-    def step(self, wrench_B_W: np.ndarray, arm: ArmMeasurement) -> VirtualStep:
+    def step(
+        self, wrench_B_W: np.ndarray, arm: ArmMeasurement, observe: bool = True
+    ) -> VirtualStep:
         """Advance one cycle with the compensated contact wrench at B in W [N, N m].
 
         A non-finite wrench holds the body where it is (the safety gate faults on it).
+        observe: the passivity observer's readout (:meth:`AdmittanceInput.wrench`).
         """
         s = self._state
         if self.mode == "prescribed":
@@ -388,7 +395,7 @@ class VirtualBody:
         elif self.mode == "emulate" and all(map(math.isfinite, wrench_B_W.tolist())):
             self._advance_ramp()
             adm = self.admittance
-            q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm)
+            q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm, observe)
             if self.inputs.own_inertia_kg > 0.0:
                 q_in = adm.with_own_inertia(q_in, self.inputs.own_inertia_kg)
             st = adm.step(q_in)

@@ -292,22 +292,25 @@ class Session:
     def step_unrecorded(self) -> tuple[float, np.ndarray]:
         """The cycle :meth:`step` runs, without building its record, for a session that
         neither logs, keeps nor reads the truth of its cycles (a plan preview's free run,
-        which tapes the rig itself) -> (cycle time [s], raw F/T wrench (6,) [N, N m])."""
+        which tapes the rig itself) -> (cycle time [s], raw F/T wrench (6,) [N, N m]).
+        Nor does it run what only a record would carry (the passivity observer's readout,
+        outside mode 'passivity')."""
         if self.recorder is not None or self.keep_history or self.truth_every_cycle:
             raise EmulatorError(
                 "step_unrecorded: this session logs, keeps or reads the truth of its "
                 "cycles; run step()"
             )
-        t, raw, *_ = self._cycle()
+        t, raw, *_ = self._cycle(observe=False)
         self._next_cycle()
         return t, raw
 
     def _cycle(
-        self,
+        self, observe: bool = True
     ) -> tuple[float, np.ndarray, ArmState, ControllerOutput, RigTruth | None, BodyTruth | None]:
         """One control cycle: inputs, controller, command, the rig (and reference world)
         advanced by dt -> (t [s], raw wrench, arm state, controller output, rig truth,
-        reference truth)."""
+        reference truth). observe: the controller's telemetry-only passivity observer
+        (:meth:`EmulationController.update`; a cycle without a record needs none)."""
         if not self._started:
             self.start()
         t = self.t_s
@@ -323,7 +326,7 @@ class Session:
             pulse = sch.pulse(t)
             if not self.rig.apply_external_wrench_W(pulse):
                 self.controller.external_W = pulse
-        out = self.controller.update(arm, ws, self.rig.health(), t)
+        out = self.controller.update(arm, ws, self.rig.health(), t, observe)
         self.rig.arm.command(out.qd_cmd_rad_s)
         self.drain_safety_events()
         self.rig.advance(self.dt)

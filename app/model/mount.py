@@ -11,7 +11,7 @@ both built from them.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -35,6 +35,20 @@ class MountPoses(NamedTuple):
     """Sensor tool face S in W."""
     T_W_B: SE3
     """Robot base B (the emulated body's origin, the tracked tip) in W."""
+
+
+class ArmPoses(Protocol):
+    """What reads an arm pose's frames: :class:`MountPoses`, or the compiled front end's
+    (:class:`app.control.compiled_cycle.FrontEnd`, each pose built when first read)."""
+
+    @property
+    def T_W_F(self) -> SE3: ...
+
+    @property
+    def T_W_S(self) -> SE3: ...
+
+    @property
+    def T_W_B(self) -> SE3: ...
 
 
 class Mount(NamedTuple):
