@@ -362,12 +362,12 @@ class AdmittanceController:
 
         (with K = C = 0: :math:`q = q_W\, m/(m + m_e)`). The body then moves as one of mass
         :math:`m + m_e` driven by ``q_W``, with no lag on the added inertia."""
-        q = np.array(q_W, dtype=float)
+        q = np.asarray(q_W, dtype=float).tolist()  # floats: the same IEEE maths, faster
         u, dt = self._u.tolist(), self._dt
         for i, (phi_10, phi_11_1, gamma_1) in enumerate(self._velocity_rows):
             free = phi_10 * u[i] + phi_11_1 * u[6 + i]
             q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * gamma_1 / dt)
-        return q
+        return np.array(q)
 
     @staticmethod
     def _rows_of(M: np.ndarray) -> tuple[tuple[float, float, float], ...]:

@@ -245,10 +245,10 @@ class AdmittanceInput:
         J = arm.jacobian_B() if self.predictor is not None or self.inertial is not None else None
         if self.predictor is not None:
             assert J is not None
-            v_tip = J[:3] @ arm.qd_rad_s
+            v_tip = J[:3].dot(arm.qd_rad_s)  # as J[:3] @ qd (the same BLAS call), cheaper
             a_tip = arm.a_tip_W
             if a_tip is None and arm.qdd_rad_s2 is not None:  # J qdd: J' qd is left out
-                a_tip = J[:3] @ arm.qdd_rad_s2
+                a_tip = J[:3].dot(arm.qdd_rad_s2)
             target = virtual.p_W + self.predict_ahead_s * virtual.twist_W[:3]
             w_in = self.predictor.step(wrench_B_W, v_tip, p_W_B, target, a_tip)
         else:

@@ -95,15 +95,16 @@ class SimArm:
         self.latest = np.zeros(7)
         self.interface.command_path.clear()
 
-    def sample(self, reset: bool = False) -> None:
-        """Read the encoders once this cycle (reset: start them at rest)."""
+    def sample(self, t_s: float, reset: bool = False) -> None:
+        """Read the encoders once this cycle, at the rig's time t_s [s] (reset: start them
+        at rest)."""
         r = self._rig
         enc = self.interface.encoders
         if reset:
             enc.reset(r.q_arm_rad)
         else:
             enc.sample(r.q_arm_rad, r.qd_arm_rad_s)
-        self._t_s = float(r.data.time)
+        self._t_s = t_s
 
     def read(self) -> ArmState:
         """Encoder angles [rad] and the interface's velocities [rad/s] of this cycle."""
@@ -153,12 +154,11 @@ class SimSensor:
         self.model = SensorModel(self._rig.cfg.sensor, self._rig.dt)
         self.sample, self._seq = None, 0
 
-    def acquire(self) -> None:
-        """Take one sample of the current true wrench through the sensor model."""
-        reading = self.model.measure(self._true_S)
-        self.sample = WrenchSample(
-            float(self._rig.data.time), reading.wrench_S, self._seq, reading.status
-        )
+    def acquire(self, t_s: float) -> None:
+        """Take one sample of the current true wrench through the sensor model, at the
+        rig's time t_s [s]."""
+        wrench_S, status = self.model.measure(self._true_S)
+        self.sample = WrenchSample(t_s, wrench_S, self._seq, status)
         self._seq += 1
 
     def read(self) -> WrenchSample | None:
@@ -245,17 +245,13 @@ class SimRig:
         started from: they are refreshed at the start of each cycle, so what the cycle
         applies does not depend on whether the ground truth (which refreshes them too) was
         read in between."""
-        n = int(round(dt_s / self.dt))
-        if n < 1 or abs(n * self.dt - dt_s) > 1e-9:
-            raise EmulatorError(
-                f"advance({dt_s}): must be a multiple of the control period {self.dt}"
-            )
-        m, d = self.model, self.data
+        n = 1 if dt_s == self.dt else self._cycles_in(dt_s)
+        m, d, arm, sensor = self.model, self.data, self.arm, self.sensor
         push, ft, steps = self._push, self._ft, self._ft_steps
         limb_gravity, substeps = self._limb_gravity, range(self.substeps)
         fresh = limb_gravity is not None or push
         for _ in range(n):
-            self.set_servo(self.arm.next_applied())
+            self.set_servo(arm.next_applied())
             if fresh:  # the kinematics of the state now (after mj_step: of the step's start)
                 mujoco.mj_kinematics(m, d)
             if limb_gravity is not None:
@@ -267,8 +263,9 @@ class SimRig:
                 steps[k] = ft
             _scaled_sum(steps, self._mean_sign, self._wrench_S)
             self.cycle += 1
-            self.arm.sample()
-            self.sensor.acquire()
+            t_s = float(d.time)
+            arm.sample(t_s)
+            sensor.acquire(t_s)
         a, b, c = self._warnings
         bad = a.number + b.number + c.number
         if bad != self._bad_qacc:
@@ -279,6 +276,15 @@ class SimRig:
                 "stiffness, servo bandwidth and physics_substeps."
             )
         return float(d.time)
+
+    def _cycles_in(self, dt_s: float) -> int:
+        """The whole control cycles dt_s [s] spans (EmulatorError when it is not whole)."""
+        n = int(round(dt_s / self.dt))
+        if n < 1 or abs(n * self.dt - dt_s) > 1e-9:
+            raise EmulatorError(
+                f"advance({dt_s}): must be a multiple of the control period {self.dt}"
+            )
+        return n
 
     def truth(self) -> RigTruth:
         """Ground truth of the payload, the arm's true joint angles and the feet (computed
@@ -355,9 +361,9 @@ class SimRig:
         self.arm.clear()
         self.set_servo(np.zeros(7))
         self.cycle = 0
-        self.arm.sample(reset=True)
+        self.arm.sample(float(d.time), reset=True)
         self.sensor.reset()
-        self.sensor.acquire()
+        self.sensor.acquire(float(d.time))
         self._started = True
 
     def _flange_to_base(self) -> SE3:
