@@ -64,6 +64,11 @@ class FrontEnd:
         return self._pose(2)
 
     @property
+    def p_W_F(self) -> np.ndarray:
+        """(3,) flange origin in W [m]: ``T_W_F.p``, without building the pose."""
+        return self.block[k.FRONT_F + 3 : k.FRONT_S : 4]
+
+    @property
     def poses(self) -> MountPoses:
         """Flange, sensor and base poses in W."""
         return MountPoses(self.T_W_F, self.T_W_S, self.T_W_B)

@@ -282,7 +282,7 @@ class EmulationController:
         wrench: WrenchSample | None,
         raw_S: np.ndarray,
         health: DriverHealth,
-        T_W_F: SE3,
+        p_W_F: np.ndarray,
         tracking: Tracking,
     ) -> bool:
         """The safety stage: the drivers' faults (an F/T status fault since the last cycle
@@ -297,7 +297,7 @@ class EmulationController:
             sensor_status=(wrench.status if wrench is not None else 0) or health.ft_status,
             arm_status=arm.status,
             q_arm_rad=arm.q_rad,
-            p_flange_W=T_W_F.p,
+            p_flange_W=p_W_F,
             tip_speed_cmd_m_s=math.hypot(*tracking.twist_cmd_W[:3].tolist()),
             qd_cmd_rad_s=tracking.ik.qd,
             command_acked=health.arm_command_acked,
@@ -352,7 +352,7 @@ class EmulationController:
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             poses: ArmPoses = front
-            w_B = front.wrench_B_W
+            w_B, p_W_F = front.wrench_B_W, front.p_W_F
             meas = self._measurement(arm, None, poses, qdd, front.J_B_W)
             virtual = self.virtual.step(w_B, meas, observe)
             tracking = stages.track(arm.q_rad, front, virtual)
@@ -360,11 +360,12 @@ class EmulationController:
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
+            p_W_F = frames.T_W_F.p
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
             virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd), observe)
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
             quat_W_B = poses.T_W_B.quat()
-        ok = self._check_safety(t_s, arm, wrench, raw, health, poses.T_W_F, tracking)
+        ok = self._check_safety(t_s, arm, wrench, raw, health, p_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
             wrench_comp_B_W=w_B,

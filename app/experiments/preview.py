@@ -26,6 +26,7 @@ from mujoco import rollout
 
 from app.config import Config, with_values
 from app.control.plan_schedule import limb_target_series
+from app.control.safety import SafetyState
 from app.engine.session import Session
 from app.experiments.preview_checks import WorldRun, events_of, metrics_of, world_checks
 from app.maths.rotations import matrix_to_quat, rot_x, rot_y, rot_z
@@ -190,6 +191,7 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
     targets, changed = cycle_targets(plan, session, rest)
     tape = TruthTape(rig.model, rig.ids, len(targets))
     t_s, wrench_S = np.zeros(len(targets)), np.zeros((len(targets), 6))
+    sup = session.controller.safety
     try:
         session.start()
         while not session.done:
@@ -202,13 +204,12 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
             if t >= 0.0:
                 t_s[tape.n], wrench_S[tape.n] = t, raw_S
                 tape.record(rig.data)
-            if session.controller.safety.state.name == "FAULT":
+            if sup.state is SafetyState.FAULT:
                 break
     finally:
         session.finish()
         rig.close()
-    sup = session.controller.safety
-    fault = sup.reason if sup.state.name == "FAULT" else None
+    fault = sup.reason if sup.state is SafetyState.FAULT else None
     n = tape.n
     cycles = EmulatedCycles(
         t_s=t_s[:n],
@@ -235,7 +236,7 @@ def _emulation_run(
     truth, q_arm = cycles.truth, cycles.q_arm_rad
     twist, feet = truth.twist_B_W, truth.foot_force_W
     flange = np.array(
-        [session.controller.poses(q).T_W_F.p for q in q_arm[:: max(1, int(0.01 / dt))]]
+        [session.controller.kin.fk(q).p for q in q_arm[:: max(1, int(0.01 / dt))]]
     ).reshape(-1, 3)
     return WorldRun(
         world="emulation",

@@ -35,9 +35,13 @@ from app.sim.reference import RobotIds
 
 
 class LimbGravityCompensation:
-    """The limb servos' gravity feed-forward (None from :meth:`of` when there is none)."""
+    """The limb servos' gravity feed-forward (None from :meth:`of` when there is none), bound
+    to one world's data: it reads the state and writes the controls through views of its
+    arrays (they live as long as the data)."""
 
-    def __init__(self, model: mujoco.MjModel, ids: RobotIds, cfg: Config) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds, cfg: Config
+    ) -> None:
         a = ids.limb_servos
         k = model.actuator_gainprm[a, 0]
         self.inv_k = np.where(k > 0.0, 1.0 / np.where(k > 0.0, k, 1.0), 0.0)
@@ -48,39 +52,39 @@ class LimbGravityCompensation:
         g = self.gravity
         self._consts = np.array([g.alpha, g.beta, g.gamma])
         self._qpos, self._base, self._servos = ids.limb_qpos, ids.base_body, a
+        self._data_qpos, self._data_xmat, self._data_ctrl = data.qpos, data.xmat, data.ctrl
         load_kernel()
 
     @classmethod
     def of(
-        cls, model: mujoco.MjModel, ids: RobotIds, cfg: Config
+        cls, model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds, cfg: Config
     ) -> LimbGravityCompensation | None:
-        """The compensation of this testbed; None without limbs or with it off."""
+        """The compensation of this testbed's data; None without limbs or with it off."""
         if ids.limb_servos.size == 0 or not servo_gravity_W(cfg).any():
             return None
-        return cls(model, ids, cfg)
+        return cls(model, data, ids, cfg)
 
-    def torques(self, data: mujoco.MjData) -> np.ndarray:
-        """(3 n,) feed-forward torques [N m] at the state in data (joint angles, attitude):
+    def torques(self) -> np.ndarray:
+        """(3 n,) feed-forward torques [N m] at the data's state (joint angles, attitude):
         the numpy model, the specification of :meth:`controls`."""
-        R_W_B = data.xmat[self._base].reshape(3, 3)
-        return -self.gravity.torques(data.qpos[self._qpos], R_W_B.T @ self.g_W)
+        R_W_B = self._data_xmat[self._base].reshape(3, 3)
+        return -self.gravity.torques(self._data_qpos[self._qpos], R_W_B.T @ self.g_W)
 
-    def controls(self, u_target: np.ndarray, data: mujoco.MjData) -> np.ndarray:
+    def controls(self, u_target: np.ndarray) -> np.ndarray:
         """Servo controls (3 n,) [rad]: the targets' offsets u_target plus tau / k, within
         the joint range."""
         out = np.empty(len(u_target))
-        self._kernel(u_target, data, out, np.arange(len(u_target)))
+        self._kernel(u_target, out, np.arange(len(u_target)))
         return out
 
-    def apply(self, u_target: np.ndarray, data: mujoco.MjData) -> None:
-        """Write :meth:`controls` into data.ctrl (no temporaries: once per control cycle)."""
-        self._kernel(u_target, data, data.ctrl, self._servos)
+    def apply(self, u_target: np.ndarray) -> None:
+        """Write :meth:`controls` into the data's controls (no temporaries: once per control
+        cycle)."""
+        self._kernel(u_target, self._data_ctrl, self._servos)
 
-    def _kernel(
-        self, u_target: np.ndarray, data: mujoco.MjData, out: np.ndarray, idx: np.ndarray
-    ) -> None:
+    def _kernel(self, u_target: np.ndarray, out: np.ndarray, idx: np.ndarray) -> None:
         _controls(
-            u_target, data.qpos, self._qpos, data.xmat, self._base, self.g_W,
+            u_target, self._data_qpos, self._qpos, self._data_xmat, self._base, self.g_W,
             self.gravity.phi, self._consts, self.inv_k, self.lo, self.hi, out, idx,
         )  # fmt: skip
 

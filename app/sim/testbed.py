@@ -194,7 +194,7 @@ class SimRig:
         self.qd_arm_rad_s = d.qvel[_span(self.arm_dofs, "arm joint velocities")]
         """(7,) the arm's true joint angles [rad] and velocities [rad/s] (views of data)."""
         self.ids = RobotIds.of(m, cfg)
-        self._limb_gravity = LimbGravityCompensation.of(m, self.ids, cfg)
+        self._limb_gravity = LimbGravityCompensation.of(m, d, self.ids, cfg)
         """The limb servos' gravity feed-forward (app.sim.limb_gravity; None: off)."""
         self._limb_u = np.zeros(self.ids.limb_servos.size)
         """The limb servos' controls for their targets (offsets from the rest posture)."""
@@ -255,7 +255,7 @@ class SimRig:
             if fresh:  # the kinematics of the state now (after mj_step: of the step's start)
                 mujoco.mj_kinematics(m, d)
             if limb_gravity is not None:
-                limb_gravity.apply(self._limb_u, d)
+                limb_gravity.apply(self._limb_u)
             for k in substeps:
                 if push:
                     self._apply_external()
@@ -339,7 +339,7 @@ class SimRig:
     def _apply_limb_controls(self) -> None:
         """The limb servos' controls now: the targets' plus the gravity feed-forward."""
         lg, servos = self._limb_gravity, self.ids.limb_servos
-        u = self._limb_u if lg is None else lg.controls(self._limb_u, self.data)
+        u = self._limb_u if lg is None else lg.controls(self._limb_u)
         self._ctrl[servos] = u
 
     def _apply_external(self) -> None:
@@ -404,7 +404,7 @@ class SimRig:
         lg = self._limb_gravity
         for _ in range(30):
             mujoco.mj_forward(m, d)
-            tau = -d.qfrc_bias[dofs] + (lg.torques(d) if lg is not None else 0.0)
+            tau = -d.qfrc_bias[dofs] + (lg.torques() if lg is not None else 0.0)
             q_new = q_ref + tau / k_safe
             d.qpos[qadr[stiff]] = q_new[stiff]
         mujoco.mj_forward(m, d)

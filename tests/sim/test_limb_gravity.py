@@ -17,7 +17,7 @@ CFG = Config()
 def test_compiled_controls_are_the_numpy_model():
     """On random limb angles, attitudes and targets the kernel's controls equal
     clip(u + tau / k) with tau from LimbGravity.torques (to 1e-12 rad), and a target at a
-    joint limit stays there; apply() writes the same into data.ctrl."""
+    joint limit stays there; apply() writes the same into the data's controls."""
     rig = SimRig(CFG)
     rig.reset(default_start(CFG))
     lg = rig._limb_gravity
@@ -30,12 +30,12 @@ def test_compiled_controls_are_the_numpy_model():
         d.xmat[rig.ids.base_body] = (rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0])).reshape(9)
         u = rng.uniform(lg.lo, lg.hi)
         u[0] = lg.hi[0]
-        want = np.clip(u + lg.torques(d) * lg.inv_k, lg.lo, lg.hi)
-        got = lg.controls(u, d).copy()
+        want = np.clip(u + lg.torques() * lg.inv_k, lg.lo, lg.hi)
+        got = lg.controls(u).copy()
         np.testing.assert_allclose(got, want, atol=1e-12)
-        lg.apply(u, d)  # the per-cycle path: straight into the servos' controls
+        lg.apply(u)  # the per-cycle path: straight into the servos' controls
         np.testing.assert_array_equal(d.ctrl[rig.ids.limb_servos], got)
-        assert np.abs(lg.torques(d)).max() > 0.01  # a real load, not zeros
+        assert np.abs(lg.torques()).max() > 0.01  # a real load, not zeros
     assert got[0] <= lg.hi[0]
 
 
