@@ -6,7 +6,7 @@ after ``controller.command_latency_s`` and the drive's lag, :mod:`app.sim.arm_in
 and :class:`SimSensor` (the ATI-convention wrench through
 :class:`~app.sim.sensor_model.SensorModel`). Ground truth is for logging only.
 
-Timing: ``advance`` runs ``physics_substeps`` ``mj_step`` calls per control cycle, then
+Timing: ``advance`` runs ``physics_substeps`` physics steps per control cycle, then
 samples the sensor. MuJoCo's force/torque sensors (and contact forces) are evaluated in the
 forward pass of each step, at its start; the sensor reads their mean over the cycle's steps
 (as a real sensor's anti-aliasing filter averages what happens between two samples),
@@ -241,21 +241,28 @@ class SimRig:
         """Run dt_s of simulation (whole control cycles); sample the sensor each cycle.
 
         The limb servos' gravity feed-forward (the base's attitude) and a push (B's origin
-        and com) read MuJoCo's kinematics, which mj_step leaves at the state its last step
-        started from: they are refreshed at the start of each cycle, so what the cycle
-        applies does not depend on whether the ground truth (which refreshes them too) was
-        read in between."""
+        and com) read MuJoCo's kinematics of the state the cycle starts from (mj_step
+        leaves them at the state its last step started from), so what the cycle applies
+        does not depend on whether the ground truth (which refreshes them too) was read in
+        between. The feed-forward gets them from the cycle's first physics step itself,
+        run as mj_step1 (positions and velocities: mj_step's first passes), the controls,
+        then mj_step2; a push from a kinematics pass before it."""
         n = 1 if dt_s == self.dt else self._cycles_in(dt_s)
         m, d, arm, sensor = self.model, self.data, self.arm, self.sensor
         push, ft, steps = self._push, self._ft, self._ft_steps
-        limb_gravity, substeps = self._limb_gravity, range(self.substeps)
-        fresh = limb_gravity is not None or push
+        limb_gravity, substeps = self._limb_gravity, range(1, self.substeps)
         for _ in range(n):
             self.set_servo(arm.next_applied())
-            if fresh:  # the kinematics of the state now (after mj_step: of the step's start)
+            if push:  # the kinematics of the state now (after mj_step: of the step's start)
                 mujoco.mj_kinematics(m, d)
+                self._apply_external()
             if limb_gravity is not None:
+                mujoco.mj_step1(m, d)
                 limb_gravity.apply(self._limb_u)
+                mujoco.mj_step2(m, d)
+            else:
+                mujoco.mj_step(m, d)
+            steps[0] = ft
             for k in substeps:
                 if push:
                     self._apply_external()
