@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -211,8 +211,7 @@ def check_stable(
             )
 
 
-@dataclass(frozen=True, slots=True)
-class AdmittanceState:
+class AdmittanceState(NamedTuple):
     """State of the virtual body after a step (a snapshot; later steps never modify it).
 
     Its arrays are not copied for speed: treat them as read-only.

@@ -29,6 +29,8 @@ if TYPE_CHECKING:
     from app.sim.reference import RobotIds
 
 _XBODY = mujoco.mjtObj.mjOBJ_XBODY
+_QPOS_QVEL = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
+"""MuJoCo's state signature of qpos then qvel."""
 
 
 def foot_forces_W(
@@ -175,9 +177,11 @@ class TruthTape:
     def __init__(self, model: mujoco.MjModel, ids: RobotIds, rows: int) -> None:
         """rows: how many states it can keep (record() refuses more)."""
         self.model, self.ids = model, ids
-        self.qpos = np.zeros((rows, model.nq))
+        self._state = np.zeros((rows, mujoco.mj_stateSize(model, _QPOS_QVEL)))
+        """(rows, nq + nv) each recorded state as MuJoCo packs it (one copy a row)."""
+        self.qpos = self._state[:, : model.nq]
         """(rows, nq) joint positions of each recorded state."""
-        self.qvel = np.zeros((rows, model.nv))
+        self.qvel = self._state[:, model.nq :]
         """(rows, nv) joint velocities of each recorded state."""
         self.foot_force_W = np.zeros((rows, len(ids.foot_geoms), 3))
         """(rows, n_feet, 3) contact force on each foot from the table, in W [N]."""
@@ -189,8 +193,7 @@ class TruthTape:
         i = self.n
         if i == len(self.qpos):
             raise IndexError(f"TruthTape: all {i} rows are recorded")
-        self.qpos[i] = data.qpos
-        self.qvel[i] = data.qvel
+        mujoco.mj_getState(self.model, data, self._state[i], _QPOS_QVEL)
         if data.ncon:
             foot_forces_W(self.model, data, self.ids, self.foot_force_W[i])
         self.n = i + 1
