@@ -69,6 +69,11 @@ class FrontEnd:
         return self.block[k.FRONT_F + 3 : k.FRONT_S : 4]
 
     @property
+    def p_W_B(self) -> np.ndarray:
+        """(3,) B's origin in W [m]: ``T_W_B.p``, without building the pose."""
+        return self.block[k.FRONT_B + 3 : k.FRONT_WRENCH : 4]
+
+    @property
     def poses(self) -> MountPoses:
         """Flange, sensor and base poses in W."""
         return MountPoses(self.T_W_F, self.T_W_S, self.T_W_B)
@@ -118,7 +123,6 @@ class CompiledStages:
         self._ik_params = tracker.ik.kernel_params(tracker.dt, tracker.k_track_1_s, tracker.lead_s)
         self._payload: PayloadModel | None = None
         self._payload_params = np.zeros(k.PAYLOAD_SIZE)
-        self._virt = np.empty(k.VIRT_SIZE)
 
     def front(self, q: np.ndarray, raw_S: np.ndarray, payload: PayloadModel) -> FrontEnd:
         """FK, mount poses, the contact wrench at B and the Jacobian of B (one kernel)."""
@@ -131,16 +135,15 @@ class CompiledStages:
 
     def track(self, q: np.ndarray, front: FrontEnd, virtual: VirtualStep) -> Tracking:
         """Tracking twist and differential IK of B (one kernel)."""
-        v = self._virt
-        v[0:3] = virtual.p_W
-        v[3:7] = virtual.quat_W
-        v[7:13] = virtual.twist_W
+        twist_v = virtual.twist_W
         inverse = self._tracker.servo_inverse
         if inverse is not None:  # the command is linear in the twist: the servo inverse adds
-            v[7:13] += inverse.step(virtual.accel_W)
-        v[13:19] = virtual.accel_W
+            twist_v = twist_v + inverse.step(virtual.accel_W)
         out = np.empty(k.TRACK_SIZE)
-        k.track_ik(q, front.block, v, self._ik_params, out)
+        k.track_ik(
+            q, front.block, virtual.p_W, virtual.quat_W, twist_v, virtual.accel_W,
+            self._ik_params, out,
+        )  # fmt: skip
         twist = out[k.TRACK_TWIST : k.TRACK_QD]
         t = self._tracker
         return Tracking(twist, self._ik.result_of_kernel(q, twist, t.p_F_B, t.dt, out))

@@ -324,7 +324,7 @@ class EmulationController:
         """The arm's measurement for the virtual stage (B's smoothed acceleration added;
         frames None: J_B_W, B's Jacobian, computed by the compiled front end)."""
         est = self.tip_estimator
-        a_tip = est.update(poses.T_W_B.p, arm.sample_time_s) if est is not None else None
+        a_tip = est.update(poses.p_W_B, arm.sample_time_s) if est is not None else None
         return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
 
     def update(
@@ -352,7 +352,7 @@ class EmulationController:
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             poses: ArmPoses = front
-            w_B, p_W_F = front.wrench_B_W, front.p_W_F
+            w_B = front.wrench_B_W
             meas = self._measurement(arm, None, poses, qdd, front.J_B_W)
             virtual = self.virtual.step(w_B, meas, observe)
             tracking = stages.track(arm.q_rad, front, virtual)
@@ -360,12 +360,11 @@ class EmulationController:
         else:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
-            p_W_F = frames.T_W_F.p
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
             virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd), observe)
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
             quat_W_B = poses.T_W_B.quat()
-        ok = self._check_safety(t_s, arm, wrench, raw, health, p_W_F, tracking)
+        ok = self._check_safety(t_s, arm, wrench, raw, health, poses.p_W_F, tracking)
         return ControllerOutput(
             qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
             wrench_comp_B_W=w_B,

@@ -61,8 +61,6 @@ GEOM_SIZE = 4 * N_JOINTS + 1 + 12 + 12
 PAYLOAD_SIZE = 6 + 18 + 3
 """Payload parameters: bias_S (6), gravity map (6, 3), g_W (3)."""
 
-VIRT_SIZE = 3 + 4 + 6 + 6
-"""Virtual body for tracking: p_W (3), quat_W (4), twist_W (6), accel_W (6)."""
 IK_VEC = 9
 """IK parameters: nine (7,) vectors (q_rest, centre, half_free, zone_hi, zone_lo, q_min,
 q_max, inv_qd_max, workspace box lo/hi in the first three of the last) ..."""
@@ -515,12 +513,20 @@ def _dls(
 
 @njit(cache=True, error_model="numpy")
 def track_ik(
-    q: np.ndarray, front: np.ndarray, virt: np.ndarray, p: np.ndarray, out: np.ndarray
+    q: np.ndarray,
+    front: np.ndarray,
+    p_v: np.ndarray,
+    quat_v: np.ndarray,
+    twist_v: np.ndarray,
+    accel_v: np.ndarray,
+    p: np.ndarray,
+    out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
     r"""Stage 3 into ``out`` (TRACK_SIZE,): tracking twist (tracking_twist_W) and the
     differential IK of B (DifferentialIK.solve with the front end's Jacobian).
 
-    q: (7,) [rad]. front: a front_end block. virt: (VIRT_SIZE,) the virtual body.
+    q: (7,) [rad]. front: a front_end block. p_v (3,), quat_v (4,), twist_v (6,), accel_v
+    (6,): the virtual body's position, orientation, twist and acceleration in W.
     p: (IK_SIZE,) parameters.
     """
     n = N_JOINTS
@@ -540,7 +546,7 @@ def track_ik(
     info = out[TRACK_INFO:TRACK_SIZE]
     # Tracking twist: v + lead a + k [p_v - p_B; log(R_v R_B^T)].
     R_v = np.empty((3, 3))
-    _quat_to_matrix(virt[3:7], R_v)
+    _quat_to_matrix(quat_v, R_v)
     E = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -549,10 +555,10 @@ def track_ik(
     _matrix_to_quat(E, qe)
     e = np.empty(6)
     for i in range(3):
-        e[i] = virt[i] - B[i, 3]
+        e[i] = p_v[i] - B[i, 3]
     _quat_log(qe, e, 3)
     for i in range(6):
-        twist[i] = virt[7 + i] + lead * virt[13 + i] + k_track * e[i]
+        twist[i] = twist_v[i] + lead * accel_v[i] + k_track * e[i]
     info[:] = 0.0
     x, y, zf = F[0, 3], F[1, 3], F[2, 3]
     inside = box[0] <= x <= box[3] and box[1] <= y <= box[4] and box[2] <= zf <= box[5]
@@ -910,11 +916,9 @@ def load() -> None:
     quat = np.array([1.0, 0.0, 0.0, 0.0])
     admittance_step(np.zeros((12, 18)), np.zeros(18), quat, quat.copy(), True, np.zeros(12),
                     np.zeros(3), 1e-3, np.zeros(ADM_SIZE))  # fmt: skip
-    virt = np.zeros(VIRT_SIZE)
-    virt[3] = 1.0
     params = np.zeros(IK_SIZE)
     params[IK_VEC * N_JOINTS + 6] = 1e-3  # dt
-    track_ik(q, front, virt, params, np.zeros(TRACK_SIZE))
+    track_ik(q, front, np.zeros(3), quat.copy(), raw, raw, params, np.zeros(TRACK_SIZE))
     passivity_step(raw, raw, np.zeros((2, 6)), np.zeros(PC_STATE), raw, 1e-3, 0.0, 0.5, 0.0,
                    np.zeros(6))  # fmt: skip
     v3 = np.zeros(3)

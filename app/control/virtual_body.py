@@ -108,7 +108,7 @@ class ArmMeasurement(NamedTuple):
         if self.J_B_W is not None:
             return self.J_B_W
         assert self.frames is not None, "ArmMeasurement needs frames or J_B_W"
-        return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.T_W_B.p)
+        return PA10Kinematics.jacobian_from_chain(self.frames, self.poses.p_W_B)
 
 
 class PassivityReading(NamedTuple):
@@ -240,7 +240,7 @@ class AdmittanceInput:
             reading = PassivityReading(
                 self.pc.observer.net(model_energy_J), model_energy_J, self.pc.beta_1_s
             )
-        p_W_B = arm.poses.T_W_B.p
+        p_W_B = arm.poses.p_W_B
         # One Jacobian of B serves the predictor and the inertial term (v = J qd, a = J qdd).
         J = arm.jacobian_B() if self.predictor is not None or self.inertial is not None else None
         if self.predictor is not None:

@@ -36,6 +36,16 @@ class MountPoses(NamedTuple):
     T_W_B: SE3
     """Robot base B (the emulated body's origin, the tracked tip) in W."""
 
+    @property
+    def p_W_F(self) -> np.ndarray:
+        """(3,) flange origin in W [m]."""
+        return self.T_W_F.p
+
+    @property
+    def p_W_B(self) -> np.ndarray:
+        """(3,) B's origin in W [m]."""
+        return self.T_W_B.p
+
 
 class ArmPoses(Protocol):
     """What reads an arm pose's frames: :class:`MountPoses`, or the compiled front end's
@@ -49,6 +59,12 @@ class ArmPoses(Protocol):
 
     @property
     def T_W_B(self) -> SE3: ...
+
+    @property
+    def p_W_F(self) -> np.ndarray: ...
+
+    @property
+    def p_W_B(self) -> np.ndarray: ...
 
 
 class Mount(NamedTuple):

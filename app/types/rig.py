@@ -9,16 +9,16 @@ passes to the controller.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
 from app.types.telemetry import BodyTruth
 
 
-@dataclass(frozen=True)
-class WrenchSample:
-    """One F/T record as the sensor delivers it."""
+class WrenchSample(NamedTuple):
+    """One F/T record as the sensor delivers it (immutable; a tuple: built every cycle, at
+    a third of a frozen dataclass's cost)."""
 
     t_s: float
     """Sample time [s] (rig clock)."""
@@ -30,9 +30,9 @@ class WrenchSample:
     """Device status word; 0 is healthy."""
 
 
-@dataclass(frozen=True)
-class ArmState:
-    """Joint state of the arm as its servo interface reports it."""
+class ArmState(NamedTuple):
+    """Joint state of the arm as its servo interface reports it (immutable, as
+    :class:`WrenchSample`)."""
 
     t_s: float
     q_rad: np.ndarray

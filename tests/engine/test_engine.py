@@ -114,13 +114,11 @@ def test_estop_halts_everything_until_acknowledged_and_reset(engine):
 
 def test_checks_run_while_paused(engine, monkeypatch):
     """A sensor fault while nothing integrates still faults (and the arm is stopped)."""
-    from dataclasses import replace
-
     sensor = engine.session.rig.sensor
     engine.handle(Command("start"))
     engine.tick()  # a first sample exists
     engine.handle(Command("pause"))
-    sample = replace(sensor.read(), status=0x10)
+    sample = sensor.read()._replace(status=0x10)
     monkeypatch.setattr(sensor, "read", lambda: sample)
     engine.tick()
     assert engine.state == "FAULT" and "sensor status" in engine.session.controller.safety.reason
