@@ -214,19 +214,19 @@ def predict_emulation(plan: Plan, cfg: Config) -> WorldRun:
     targets, changed = cycle_targets(plan, session, rest)
     tape = TruthTape(rig.model, rig.ids, len(targets))
     t_s, wrench_S = np.zeros(len(targets)), np.zeros((len(targets), 6))
-    sup = session.controller.safety
+    sup, data, apply_at = session.controller.safety, rig.data, changed.tolist()
     try:
         session.start()
         while not session.done:
             c = session.cycle
-            if changed[c]:
+            if apply_at[c]:
                 q = targets[c]
                 rig.set_limb_targets(q)
                 session.controller.set_limb_posture(q)
             t, raw_S = session.step_unrecorded()
             if t >= 0.0:
                 t_s[tape.n], wrench_S[tape.n] = t, raw_S
-                tape.record(rig.data)
+                tape.record(data)
             if sup.state is SafetyState.FAULT:
                 break
     finally:
