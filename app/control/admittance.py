@@ -315,8 +315,12 @@ class AdmittanceController:
             accel_W=np.zeros(6),
         )
 
-    def step(self, q_W: np.ndarray) -> AdmittanceState:
-        """Advance one dt with the total input wrench q_W (6,) [N, N m] at the origin, in W."""
+    def step(self, q_W: np.ndarray, own_inertia_kg: float = 0.0) -> AdmittanceState:
+        """Advance one dt with the total input wrench q_W (6,) [N, N m] at the origin, in W;
+        own_inertia_kg > 0: with :meth:`with_own_inertia`'s input instead (the compiled
+        step computes it in its kernel)."""
+        if own_inertia_kg > 0.0 and not self._compiled:
+            q_W = self.with_own_inertia(q_W, own_inertia_kg)
         q = self._u_q
         q[:] = q_W
         if not math.isfinite(q.dot(q)):
@@ -328,7 +332,7 @@ class AdmittanceController:
             self._quat = self._quat.copy()  # earlier states keep theirs
             self._energy_J = kernels.admittance_step(
                 self._M, self._u, self._quat, self._quat0_inv, self._rotation, self._mK,
-                self._p0, self._dt, out,
+                self._p0, self._dt, own_inertia_kg, out,
             )  # fmt: skip
             self._t_steps += 1
             self._state = AdmittanceState(

@@ -368,13 +368,20 @@ def admittance_step(
     mK: np.ndarray,
     p0: np.ndarray,
     dt: float,
+    m_extra: float,
     out: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
     """Eq. (1)'s step: out[:12] = M (12, 18) u (18,) = [dx_n, v_n]; with rotation the
     orientation quat (4,) advances in place and out[3:6] becomes log(quat quat0^-1); u's
     state part becomes out[:12], then out[12:18] = (v_n - v_{n-1}) / dt and out[18:21] =
     p0 + dx_n[:3] (AdmittanceController.step; out (ADM_SIZE,)). Returns the energy of the
-    new state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K)."""
+    new state, 1/2 sum m v^2 + 1/2 sum K dx^2 [J] (mK: (12,) m then K). m_extra > 0: the
+    input's translational part first becomes AdmittanceController.with_own_inertia's (the
+    same operations, in the same order)."""
+    if m_extra > 0.0:
+        for i in range(3):
+            free = M[6 + i, i] * u[i] + (M[6 + i, 6 + i] - 1.0) * u[6 + i]
+            u[12 + i] = (u[12 + i] - m_extra * free / dt) / (1.0 + m_extra * M[6 + i, 12 + i] / dt)
     for i in range(12):
         acc = 0.0
         for j in range(18):
@@ -915,7 +922,7 @@ def load() -> None:
     front_end(q, raw, geom, payload, front)
     quat = np.array([1.0, 0.0, 0.0, 0.0])
     admittance_step(np.zeros((12, 18)), np.zeros(18), quat, quat.copy(), True, np.zeros(12),
-                    np.zeros(3), 1e-3, np.zeros(ADM_SIZE))  # fmt: skip
+                    np.zeros(3), 1e-3, 0.0, np.zeros(ADM_SIZE))  # fmt: skip
     params = np.zeros(IK_SIZE)
     params[IK_VEC * N_JOINTS + 6] = 1e-3  # dt
     track_ik(q, front, np.zeros(3), quat.copy(), raw, raw, params, np.zeros(TRACK_SIZE))

@@ -396,9 +396,7 @@ class VirtualBody:
             self._advance_ramp()
             adm = self.admittance
             q_in, reading = self.inputs.wrench(wrench_B_W, s, adm.energy(), arm, observe)
-            if self.inputs.own_inertia_kg > 0.0:
-                q_in = adm.with_own_inertia(q_in, self.inputs.own_inertia_kg)
-            st = adm.step(q_in)
+            st = adm.step(q_in, self.inputs.own_inertia_kg)
             self._state = VirtualStep(st.p_W, st.quat_W, st.v_W, st.dx, st.accel_W, reading)
         else:  # holding, or no usable wrench: stay, nothing accelerates
             self._state = VirtualStep(s.p_W, s.quat_W, s.twist_W, s.dx, np.zeros(6), None)

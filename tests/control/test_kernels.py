@@ -87,11 +87,18 @@ params_st = st.tuples(
 
 
 @SETTINGS
-@given(seed=seeds, mkc=params_st, rotation=st.booleans(), exact=st.booleans())
-def test_admittance_step_matches_reference(seed, mkc, rotation, exact):
+@given(
+    seed=seeds,
+    mkc=params_st,
+    rotation=st.booleans(),
+    exact=st.booleans(),
+    own_kg=st.sampled_from([0.0, 0.4, 3.1]),
+)
+def test_admittance_step_matches_reference(seed, mkc, rotation, exact, own_kg):
     """Eq. (1)'s compiled step follows the reference step for step: pose, twist, dx and
     energy to 1e-12 over 20 steps from a random state, any m, K, C, with or without
-    rotation, for both discretizations where stable."""
+    rotation, for both discretizations where stable, with or without the payload's own
+    inertia added to the input (with_own_inertia)."""
     m, K, C = (np.array(v) for v in mkc)
     disc = "exact" if exact else "explicit"
     if not exact:
@@ -113,7 +120,7 @@ def test_admittance_step_matches_reference(seed, mkc, rotation, exact):
     states = []
     for _ in range(20):
         q = rng.normal(0, 20.0, 6)
-        states.append((ref.step(q), fast.step(q)))
+        states.append((ref.step(q, own_kg), fast.step(q, own_kg)))
         assert fast.energy() == pytest.approx(ref.energy(), rel=1e-12, abs=1e-12)
     for r, f in states:  # earlier states are snapshots: later steps did not change them
         for name in ("p_W", "quat_W", "v_W", "dx", "accel_W"):
