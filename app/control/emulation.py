@@ -290,17 +290,17 @@ class EmulationController:
         then the supervisor's checks of this cycle's inputs and command."""
         if health.arm_link_fault is not None and self.safety.state.name != "FAULT":
             self.safety.fault(t_s, health.arm_link_fault)
-        inputs = SafetyInputs(
-            wrench_S=raw_S,
-            sample_age_cycles=self._sample_age(wrench.seq if wrench is not None else -1),
-            lost_fraction=health.ft_lost_fraction,
-            sensor_status=(wrench.status if wrench is not None else 0) or health.ft_status,
-            arm_status=arm.status,
-            q_arm_rad=arm.q_rad,
-            p_flange_W=p_W_F,
-            tip_speed_cmd_m_s=math.hypot(*tracking.twist_cmd_W[:3].tolist()),
-            qd_cmd_rad_s=tracking.ik.qd,
-            command_acked=health.arm_command_acked,
+        inputs = SafetyInputs(  # by position (built every cycle: a third of the keywords' cost)
+            raw_S,  # wrench_S
+            self._sample_age(wrench.seq if wrench is not None else -1),  # sample_age_cycles
+            health.ft_lost_fraction,  # lost_fraction
+            (wrench.status if wrench is not None else 0) or health.ft_status,  # sensor_status
+            arm.status,  # arm_status
+            arm.q_rad,  # q_arm_rad
+            p_W_F,  # p_flange_W
+            math.hypot(*tracking.twist_cmd_W[:3].tolist()),  # tip_speed_cmd_m_s
+            tracking.ik.qd,  # qd_cmd_rad_s
+            health.arm_command_acked,  # command_acked
         )
         return self.safety.check(t_s, inputs)
 
@@ -365,14 +365,14 @@ class EmulationController:
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
             quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.p_W_F, tracking)
-        return ControllerOutput(
-            qd_cmd_rad_s=self.safety.gate(tracking.ik.qd),
-            wrench_comp_B_W=w_B,
-            poses=poses,
-            quat_W_B=quat_W_B,
-            dx=virtual.dx,
-            v_W=virtual.twist_W,
-            twist_cmd_W=tracking.twist_cmd_W,
-            ok=ok,
-            passivity=virtual.passivity,
+        return ControllerOutput(  # by position, as SafetyInputs
+            self.safety.gate(tracking.ik.qd),  # qd_cmd_rad_s
+            w_B,  # wrench_comp_B_W
+            poses,
+            quat_W_B,
+            virtual.dx,
+            virtual.twist_W,  # v_W
+            tracking.twist_cmd_W,
+            ok,
+            virtual.passivity,
         )

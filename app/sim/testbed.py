@@ -109,9 +109,7 @@ class SimArm:
     def read(self) -> ArmState:
         """Encoder angles [rad] and the interface's velocities [rad/s] of this cycle."""
         enc = self.interface.encoders
-        return ArmState(
-            t_s=self._t_s, q_rad=enc.q_rad.copy(), qd_rad_s=enc.qd_rad_s.copy(), seq=self._rig.cycle
-        )
+        return ArmState(self._t_s, enc.q_rad.copy(), enc.qd_rad_s.copy(), self._rig.cycle)
 
     def command(self, qd_rad_s: np.ndarray) -> None:
         """Joint velocity command [rad/s] (7,); reaches the servo latency_cycles later."""
