@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -211,8 +211,7 @@ def check_stable(
             )
 
 
-@dataclass(frozen=True, slots=True)
-class AdmittanceState:
+class AdmittanceState(NamedTuple):
     """State of the virtual body after a step (a snapshot; later steps never modify it).
 
     Its arrays are not copied for speed: treat them as read-only.
@@ -316,8 +315,12 @@ class AdmittanceController:
             accel_W=np.zeros(6),
         )
 
-    def step(self, q_W: np.ndarray) -> AdmittanceState:
-        """Advance one dt with the total input wrench q_W (6,) [N, N m] at the origin, in W."""
+    def step(self, q_W: np.ndarray, own_inertia_kg: float = 0.0) -> AdmittanceState:
+        """Advance one dt with the total input wrench q_W (6,) [N, N m] at the origin, in W;
+        own_inertia_kg > 0: with :meth:`with_own_inertia`'s input instead (the compiled
+        step computes it in its kernel)."""
+        if own_inertia_kg > 0.0 and not self._compiled:
+            q_W = self.with_own_inertia(q_W, own_inertia_kg)
         q = self._u_q
         q[:] = q_W
         if not math.isfinite(q.dot(q)):
@@ -329,7 +332,7 @@ class AdmittanceController:
             self._quat = self._quat.copy()  # earlier states keep theirs
             self._energy_J = kernels.admittance_step(
                 self._M, self._u, self._quat, self._quat0_inv, self._rotation, self._mK,
-                self._p0, self._dt, out,
+                self._p0, self._dt, own_inertia_kg, out,
             )  # fmt: skip
             self._t_steps += 1
             self._state = AdmittanceState(
@@ -362,12 +365,12 @@ class AdmittanceController:
 
         (with K = C = 0: :math:`q = q_W\, m/(m + m_e)`). The body then moves as one of mass
         :math:`m + m_e` driven by ``q_W``, with no lag on the added inertia."""
-        q = np.array(q_W, dtype=float)
+        q = np.asarray(q_W, dtype=float).tolist()  # floats: the same IEEE maths, faster
         u, dt = self._u.tolist(), self._dt
         for i, (phi_10, phi_11_1, gamma_1) in enumerate(self._velocity_rows):
             free = phi_10 * u[i] + phi_11_1 * u[6 + i]
             q[i] = (q[i] - m_extra_kg * free / dt) / (1.0 + m_extra_kg * gamma_1 / dt)
-        return q
+        return np.array(q)
 
     @staticmethod
     def _rows_of(M: np.ndarray) -> tuple[tuple[float, float, float], ...]:

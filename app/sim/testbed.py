@@ -6,7 +6,7 @@ after ``controller.command_latency_s`` and the drive's lag, :mod:`app.sim.arm_in
 and :class:`SimSensor` (the ATI-convention wrench through
 :class:`~app.sim.sensor_model.SensorModel`). Ground truth is for logging only.
 
-Timing: ``advance`` runs ``physics_substeps`` ``mj_step`` calls per control cycle, then
+Timing: ``advance`` runs ``physics_substeps`` physics steps per control cycle, then
 samples the sensor. MuJoCo's force/torque sensors (and contact forces) are evaluated in the
 forward pass of each step, at its start; the sensor reads their mean over the cycle's steps
 (as a real sensor's anti-aliasing filter averages what happens between two samples),
@@ -95,22 +95,21 @@ class SimArm:
         self.latest = np.zeros(7)
         self.interface.command_path.clear()
 
-    def sample(self, reset: bool = False) -> None:
-        """Read the encoders once this cycle (reset: start them at rest)."""
+    def sample(self, t_s: float, reset: bool = False) -> None:
+        """Read the encoders once this cycle, at the rig's time t_s [s] (reset: start them
+        at rest)."""
         r = self._rig
         enc = self.interface.encoders
         if reset:
             enc.reset(r.q_arm_rad)
         else:
             enc.sample(r.q_arm_rad, r.qd_arm_rad_s)
-        self._t_s = float(r.data.time)
+        self._t_s = t_s
 
     def read(self) -> ArmState:
         """Encoder angles [rad] and the interface's velocities [rad/s] of this cycle."""
         enc = self.interface.encoders
-        return ArmState(
-            t_s=self._t_s, q_rad=enc.q_rad.copy(), qd_rad_s=enc.qd_rad_s.copy(), seq=self._rig.cycle
-        )
+        return ArmState(self._t_s, enc.q_rad.copy(), enc.qd_rad_s.copy(), self._rig.cycle)
 
     def command(self, qd_rad_s: np.ndarray) -> None:
         """Joint velocity command [rad/s] (7,); reaches the servo latency_cycles later."""
@@ -153,12 +152,11 @@ class SimSensor:
         self.model = SensorModel(self._rig.cfg.sensor, self._rig.dt)
         self.sample, self._seq = None, 0
 
-    def acquire(self) -> None:
-        """Take one sample of the current true wrench through the sensor model."""
-        reading = self.model.measure(self._true_S)
-        self.sample = WrenchSample(
-            float(self._rig.data.time), reading.wrench_S, self._seq, reading.status
-        )
+    def acquire(self, t_s: float) -> None:
+        """Take one sample of the current true wrench through the sensor model, at the
+        rig's time t_s [s]."""
+        wrench_S, status = self.model.measure(self._true_S)
+        self.sample = WrenchSample(t_s, wrench_S, self._seq, status)
         self._seq += 1
 
     def read(self) -> WrenchSample | None:
@@ -194,7 +192,7 @@ class SimRig:
         self.qd_arm_rad_s = d.qvel[_span(self.arm_dofs, "arm joint velocities")]
         """(7,) the arm's true joint angles [rad] and velocities [rad/s] (views of data)."""
         self.ids = RobotIds.of(m, cfg)
-        self._limb_gravity = LimbGravityCompensation.of(m, self.ids, cfg)
+        self._limb_gravity = LimbGravityCompensation.of(m, d, self.ids, cfg)
         """The limb servos' gravity feed-forward (app.sim.limb_gravity; None: off)."""
         self._limb_u = np.zeros(self.ids.limb_servos.size)
         """The limb servos' controls for their targets (offsets from the rest posture)."""
@@ -241,25 +239,28 @@ class SimRig:
         """Run dt_s of simulation (whole control cycles); sample the sensor each cycle.
 
         The limb servos' gravity feed-forward (the base's attitude) and a push (B's origin
-        and com) read MuJoCo's kinematics, which mj_step leaves at the state its last step
-        started from: they are refreshed at the start of each cycle, so what the cycle
-        applies does not depend on whether the ground truth (which refreshes them too) was
-        read in between."""
-        n = int(round(dt_s / self.dt))
-        if n < 1 or abs(n * self.dt - dt_s) > 1e-9:
-            raise EmulatorError(
-                f"advance({dt_s}): must be a multiple of the control period {self.dt}"
-            )
-        m, d = self.model, self.data
+        and com) read MuJoCo's kinematics of the state the cycle starts from (mj_step
+        leaves them at the state its last step started from), so what the cycle applies
+        does not depend on whether the ground truth (which refreshes them too) was read in
+        between. The feed-forward gets them from the cycle's first physics step itself,
+        run as mj_step1 (positions and velocities: mj_step's first passes), the controls,
+        then mj_step2; a push from a kinematics pass before it."""
+        n = 1 if dt_s == self.dt else self._cycles_in(dt_s)
+        m, d, arm, sensor = self.model, self.data, self.arm, self.sensor
         push, ft, steps = self._push, self._ft, self._ft_steps
-        limb_gravity, substeps = self._limb_gravity, range(self.substeps)
-        fresh = limb_gravity is not None or push
+        limb_gravity, substeps = self._limb_gravity, range(1, self.substeps)
         for _ in range(n):
-            self.set_servo(self.arm.next_applied())
-            if fresh:  # the kinematics of the state now (after mj_step: of the step's start)
+            self.set_servo(arm.next_applied())
+            if push:  # the kinematics of the state now (after mj_step: of the step's start)
                 mujoco.mj_kinematics(m, d)
+                self._apply_external()
             if limb_gravity is not None:
-                limb_gravity.apply(self._limb_u, d)
+                mujoco.mj_step1(m, d)
+                limb_gravity.apply(self._limb_u)
+                mujoco.mj_step2(m, d)
+            else:
+                mujoco.mj_step(m, d)
+            steps[0] = ft
             for k in substeps:
                 if push:
                     self._apply_external()
@@ -267,8 +268,9 @@ class SimRig:
                 steps[k] = ft
             _scaled_sum(steps, self._mean_sign, self._wrench_S)
             self.cycle += 1
-            self.arm.sample()
-            self.sensor.acquire()
+            t_s = float(d.time)
+            arm.sample(t_s)
+            sensor.acquire(t_s)
         a, b, c = self._warnings
         bad = a.number + b.number + c.number
         if bad != self._bad_qacc:
@@ -279,6 +281,15 @@ class SimRig:
                 "stiffness, servo bandwidth and physics_substeps."
             )
         return float(d.time)
+
+    def _cycles_in(self, dt_s: float) -> int:
+        """The whole control cycles dt_s [s] spans (EmulatorError when it is not whole)."""
+        n = int(round(dt_s / self.dt))
+        if n < 1 or abs(n * self.dt - dt_s) > 1e-9:
+            raise EmulatorError(
+                f"advance({dt_s}): must be a multiple of the control period {self.dt}"
+            )
+        return n
 
     def truth(self) -> RigTruth:
         """Ground truth of the payload, the arm's true joint angles and the feet (computed
@@ -333,7 +344,7 @@ class SimRig:
     def _apply_limb_controls(self) -> None:
         """The limb servos' controls now: the targets' plus the gravity feed-forward."""
         lg, servos = self._limb_gravity, self.ids.limb_servos
-        u = self._limb_u if lg is None else lg.controls(self._limb_u, self.data)
+        u = self._limb_u if lg is None else lg.controls(self._limb_u)
         self._ctrl[servos] = u
 
     def _apply_external(self) -> None:
@@ -355,9 +366,9 @@ class SimRig:
         self.arm.clear()
         self.set_servo(np.zeros(7))
         self.cycle = 0
-        self.arm.sample(reset=True)
+        self.arm.sample(float(d.time), reset=True)
         self.sensor.reset()
-        self.sensor.acquire()
+        self.sensor.acquire(float(d.time))
         self._started = True
 
     def _flange_to_base(self) -> SE3:
@@ -398,7 +409,7 @@ class SimRig:
         lg = self._limb_gravity
         for _ in range(30):
             mujoco.mj_forward(m, d)
-            tau = -d.qfrc_bias[dofs] + (lg.torques(d) if lg is not None else 0.0)
+            tau = -d.qfrc_bias[dofs] + (lg.torques() if lg is not None else 0.0)
             q_new = q_ref + tau / k_safe
             d.qpos[qadr[stiff]] = q_new[stiff]
         mujoco.mj_forward(m, d)
