@@ -5,26 +5,20 @@ the world, to the last bit."""
 
 from __future__ import annotations
 
-from importlib import resources
-
 import mujoco
 import numpy as np
 import pytest
 from mujoco import rollout
 
 from app import config
-from app.experiments.plans import load_plan
+from app.experiments.plans import list_plans, load_plan
 from app.experiments.preview import plan_config, predict_reference, reference_inputs
 from app.experiments.preview_checks import events_of, world_checks
 from app.sim.cycle_rollout import CHUNK_CYCLES, CLEAR_GAP_M, cycle_models, roll_cycles
 from app.sim.landing_world import STATE_SPEC
 
 CFG = config.load()
-PLANS = sorted(
-    f.name.removesuffix(".yaml")
-    for f in resources.files("app.config_data").joinpath("plans").iterdir()
-    if f.name.endswith(".yaml")
-)
+PLANS = list_plans()
 
 
 def _plan(name: str):

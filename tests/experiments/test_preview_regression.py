@@ -24,13 +24,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import app
 from app import config
-from app.experiments.plans import load_plan
+from app.experiments.plans import list_plans, load_plan
 from app.experiments.preview import plan_config, predict_emulation
 
 DATA = Path(__file__).parent / "data" / "emulation_preview_summary.json"
-PLANS = sorted(p.stem for p in (Path(app.__file__).parent / "config_data" / "plans").glob("*.yaml"))
+PLANS = list_plans()
 CFG = config.load()
 REL_OF_SCALE = 1e-6
 """Tolerance of a column's mean and largest magnitude, relative to that magnitude."""
