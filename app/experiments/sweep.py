@@ -30,7 +30,9 @@ ALIASES: dict[str, str] = {
     "tilt_deg": "surface.tilt_deg",
     "mass_ratio": "controller.m",
 }
-"""Short sweep keys. ``mass_ratio``: virtual mass = ratio x the real payload mass."""
+"""Short sweep keys. ``mass_ratio``: virtual mass (controller.m) = ratio x the real payload
+mass; the body emulated is that mass with ``controller.compensation.inertial``, that mass plus
+the payload's without it (the table's ``M [kg]`` column)."""
 
 
 def _payload_mass(cfg: Config) -> float:
@@ -150,6 +152,7 @@ def _num(v: float | None) -> float:
 
 
 COLUMNS: tuple[tuple[str, Callable[[RunSummary], float | None]], ...] = (
+    ("M [kg]", lambda s: s.emulated_mass_kg),
     ("e emu", lambda s: s.emulation.restitution),
     ("e ref", lambda s: s.reference.restitution),
     ("v_in [m/s]", lambda s: s.emulation.approach_velocity),
@@ -160,7 +163,9 @@ COLUMNS: tuple[tuple[str, Callable[[RunSummary], float | None]], ...] = (
     ("p rms [m]", lambda s: s.fidelity.position_error_rms_m if s.fidelity else None),
     ("v rms [m/s]", lambda s: s.fidelity.velocity_error_rms_m_s if s.fidelity else None),
 )
-"""(header, value of a summary) of the sweep table; None shows as nan."""
+"""(header, value of a summary) of the sweep table; None shows as nan. ``M``: the emulated
+body's mass, which ``mass_ratio`` (controller.m) sets only with inertial compensation;
+without it the body is m plus the robot's own mass (:func:`app.model.emulated.emulated_body`)."""
 
 
 def _restitutions(row: SweepRow) -> tuple[float, float]:

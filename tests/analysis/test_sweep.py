@@ -19,6 +19,7 @@ from app.experiments.sweep import (
     sweep_records,
     sweep_table,
 )
+from app.model.emulated import emulated_body
 from app.types.results import (
     ImpactMetrics,
     RunSummary,
@@ -165,3 +166,20 @@ def test_sweep_tables_say_whether_each_point_is_valid() -> None:
         "yes",
         "fault",
     ]
+
+
+def emulated_mass_runner(cfg: Config) -> RunSummary:
+    """fake_runner with the emulated body's mass of this configuration."""
+    return msgspec.structs.replace(fake_runner(cfg), emulated_mass_kg=emulated_body(cfg).mass_kg)
+
+
+@pytest.mark.parametrize(("inertial", "body_ratio"), [(False, 1.5), (True, 0.5)])
+def test_mass_ratio_tables_show_the_body_emulated(inertial: bool, body_ratio: float) -> None:
+    """mass_ratio sets controller.m; the body emulated is m only with inertial compensation,
+    m plus the robot's own mass without it: the table's M [kg] column says which."""
+    base = load("astro_landing", [f"controller.compensation.inertial={str(inertial).lower()}"])
+    payload_kg = emulated_body(base).payload_mass_kg
+    rows = run_sweep(base, "mass_ratio", [0.5], emulated_mass_runner, processes=1)
+    head, line = sweep_table(rows).splitlines()
+    assert head.split()[1:3] == ["M", "[kg]"]  # the first column after the key
+    assert float(line.split()[1]) == pytest.approx(body_ratio * payload_kg, rel=1e-3)
