@@ -159,8 +159,7 @@ def rollout_rate() -> tuple[float, float]:
     w0 = time.perf_counter()
     out = roll_landings(world, cases, threads=2, window_s=ROLLOUT_WINDOW_S)
     wall = time.perf_counter() - w0
-    sim_s = float(out.case_steps.mean()) * world.model.opt.timestep
-    return len(cases) / wall, sim_s
+    return len(cases) / wall, float(out.t_rolled_s.mean())
 
 
 def main() -> None:

@@ -1,12 +1,14 @@
 """Batched landings: mujoco.rollout in the landing world vs stepping ReferenceWorld in Python.
 
 Lands ``--cases`` level and pitched ASTRO landings (0.05-0.25 m/s, pitch 0-15 deg) on
-Itokawa four ways: :func:`app.sim.rollout.roll_landings` with one and with two MuJoCo
-threads, then two baselines for the same number of steps each case took in the batch:
+Itokawa five ways: :func:`app.sim.rollout.roll_landings` with one and with two MuJoCo
+threads (flights clear of the table in 1 ms steps), with two threads in the world's own
+0.5 ms steps throughout, then two baselines for the simulated time each case took:
 stepping :class:`app.sim.reference.ReferenceWorld` one ``mj_step`` at a time, and a bare
 ``mujoco.rollout`` of the same model (one call per case, no read-out, no decisions: the
 floor roll_landings' segmenting and tracking add to). Prints wall and CPU time per
-physics step and the ratios to both baselines from this same run.
+simulated world step (0.5 ms: a 1 ms step counts as two) and the ratios to both baselines
+from this same run.
 
     python benchmarks/bench_landing_rollout.py --cases 24
 """
@@ -42,19 +44,20 @@ def main() -> None:
     cfg = load("astro_landing", ["controller.gravity.preset=itokawa"])
     world = LandingWorld(cfg)
     cases = _cases(args.cases)
+    h = world.model.opt.timestep
     results = {}
-    for threads in (1, 2):
+    for threads, coarse in ((1, True), (2, True), (2, False)):
         w0, c0 = time.perf_counter(), time.process_time()
-        out = roll_landings(world, cases, threads=threads, window_s=8.0)
-        results[f"rollout, {threads} thread(s)"] = (
+        out = roll_landings(world, cases, threads=threads, window_s=8.0, coarse_steps=coarse)
+        name = f"rollout, {threads} thread(s){'' if coarse else ', world steps'}"
+        results[name] = (
             time.perf_counter() - w0,
             time.process_time() - c0,
-            int(out.case_steps.sum()),
+            int(np.round(out.t_rolled_s / h).sum()),
         )
-    steps = out.case_steps
+    steps = np.round(out.t_rolled_s / h).astype(int)  # the world's steps of the last run
     body = world.body
     ref = ReferenceWorld(cfg, body.extra_mass_kg, body.extra_inertia_diag)
-    h = ref.model.opt.timestep
     w0, c0 = time.perf_counter(), time.process_time()
     for case, n in zip(cases, steps, strict=True):
         p, rot = world.start_pose(case)
@@ -62,7 +65,7 @@ def main() -> None:
         ref.step(int(n) * h)
     base = (time.perf_counter() - w0, time.process_time() - c0, int(steps.sum()))
     bare = _bare_rollout(world, cases, steps)
-    print(f"{args.cases} landings, {base[2]} physics steps each way")
+    print(f"{args.cases} landings, {base[2]} world steps simulated each way")
     head = f"{'':32s}{'wall us/step':>14s}{'cpu us/step':>14s}"
     print(f"{head}{'vs step':>10s}{'vs bare':>10s}   (wall ratios: > 1 is faster)")
     rows = {"ReferenceWorld.step (baseline)": base, "bare mujoco.rollout (floor)": bare}

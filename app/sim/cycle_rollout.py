@@ -75,17 +75,36 @@ class CycleRollout:
     """(n,) bool: the cycle was one physics step."""
 
 
-_MODELS: weakref.WeakKeyDictionary[LandingWorld, CycleModels] = weakref.WeakKeyDictionary()
+Surface = tuple[float, float, float]
+"""(tilt [deg], friction [-], gravity [m/s^2]): a LandingWorld.variant's surface."""
+_MODELS: weakref.WeakKeyDictionary[LandingWorld, dict[tuple[int, Surface | None], CycleModels]] = (
+    weakref.WeakKeyDictionary()
+)
+_MODELS_KEPT = 64
+"""Surface variants kept per world (a landing search's grid of tilts, frictions, gravities)."""
 _MODELS_LOCK = threading.Lock()
 
 
-def cycle_models(world: LandingWorld, substeps: int) -> CycleModels:
+def cycle_models(world: LandingWorld, substeps: int, surface: Surface | None = None) -> CycleModels:
     """The world's CycleModels for ``substeps`` physics steps a cycle, built on first use
-    and kept with the world."""
+    and kept with the world; surface: the models of that LandingWorld.variant instead."""
     with _MODELS_LOCK:
-        models = _MODELS.get(world)
-        if models is None or models.substeps != substeps:
-            models = _MODELS[world] = _build(world, substeps)
+        kept = _MODELS.setdefault(world, {})
+        if len(kept) >= _MODELS_KEPT:
+            kept.clear()
+        base = kept.get((substeps, None))
+        if base is None:
+            base = kept[(substeps, None)] = _build(world, substeps)
+        if surface is None:
+            return base
+        models = kept.get((substeps, surface))
+        if models is None:
+            models = kept[(substeps, surface)] = CycleModels(
+                world.variant(*surface, base=base.fine),
+                world.variant(*surface, base=base.coarse),
+                substeps,
+                base.n_world_sensors,
+            )
         return models
 
 
@@ -143,7 +162,7 @@ def roll_cycles(
     was_coarse = np.zeros(n, dtype=bool)
     state = np.asarray(state0, dtype=float)
     warm: np.ndarray | None = None  # the constraint solver's warm start, chunk to chunk
-    use_coarse = coarse_steps and sub > 1 and _gap_m(models, data_fine, state) >= RETURN_GAP_M
+    use_coarse = coarse_steps and sub > 1 and clear_at(models, data_fine, state)
     c = 0
     while c < n:
         k = min(CHUNK_CYCLES, n - c)
@@ -152,10 +171,7 @@ def roll_cycles(
                 coarse, data_coarse, state[None], ctrl[None, c : c + k], initial_warmstart=warm
             )
             st, se = st[0], se[0]
-            gap = se[:, ns:].min(axis=1)  # at the start of each step
-            gap_end = np.r_[gap[1:], _gap_m(models, data_fine, st[-1])]
-            clear = (gap >= CLEAR_GAP_M) & (gap_end >= CLEAR_GAP_M)
-            p = k if clear.all() else int(np.argmin(clear))  # steps kept
+            p = coarse_kept(models, data_fine, st, se)
             states[c : c + p], sensors[c : c + p] = st[:p], se[:p, :ns]
             was_coarse[c : c + p] = True
             if p > 0:
@@ -172,9 +188,31 @@ def roll_cycles(
             states[c : c + k] = st[sub - 1 :: sub]
             sensors[c : c + k] = se[sub - 1 :: sub, :ns]
             state = st[-1]
-            use_coarse = coarse_steps and sub > 1 and se[-1, ns:].min() >= RETURN_GAP_M
+            use_coarse = coarse_steps and sub > 1 and fine_returns(models, se)
             c += k
     return CycleRollout(states=states, sensors=sensors, coarse=was_coarse)
+
+
+def clear_at(models: CycleModels, data: mujoco.MjData, state: np.ndarray) -> bool:
+    """Coarse steps may start at state (STATE_SPEC): the robot is RETURN_GAP_M clear of the
+    table (data: an MjData of models.fine)."""
+    return _gap_m(models, data, state) >= RETURN_GAP_M
+
+
+def coarse_kept(models: CycleModels, data: mujoco.MjData, st: np.ndarray, se: np.ndarray) -> int:
+    """How many steps of a speculative coarse stretch, states st (k, nstate) and sensors se
+    (k, nsensordata of models.coarse), to keep: those before the first that starts or ends
+    less than CLEAR_GAP_M from the table (data: an MjData of models.fine)."""
+    gap = se[:, models.n_world_sensors :].min(axis=1)  # at the start of each step
+    gap_end = np.r_[gap[1:], _gap_m(models, data, st[-1])]
+    clear = (gap >= CLEAR_GAP_M) & (gap_end >= CLEAR_GAP_M)
+    return len(st) if clear.all() else int(np.argmin(clear))
+
+
+def fine_returns(models: CycleModels, se: np.ndarray) -> bool:
+    """A fine stretch with sensors se (k, nsensordata of models.fine) hands back to coarse
+    steps: the robot was RETURN_GAP_M clear of the table at the start of its last step."""
+    return bool(se[-1, models.n_world_sensors :].min() >= RETURN_GAP_M)
 
 
 def _gap_m(models: CycleModels, data: mujoco.MjData, state: np.ndarray) -> float:

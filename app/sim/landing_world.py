@@ -177,11 +177,25 @@ class LandingWorld:
                 )
         return spec
 
-    def variant(self, tilt_deg: float, friction: float, gravity_m_s2: float) -> mujoco.MjModel:
+    def variant(
+        self,
+        tilt_deg: float,
+        friction: float,
+        gravity_m_s2: float,
+        base: mujoco.MjModel | None = None,
+    ) -> mujoco.MjModel:
         """A copy of the model with the table tilted, its friction and gravity changed: the
         three fields the builder sets from surface.tilt_deg, surface.friction and the
-        gravity preset (test: equal to the model built with those values)."""
-        m = copy.deepcopy(self.model)
+        gravity preset (test: equal to the model built with those values). base: a model
+        of this world's spec with more sensors (app.sim.cycle_rollout's), the same bodies,
+        sites and geoms, to copy instead."""
+        m = copy.deepcopy(self.model if base is None else base)
+        if base is not None and (base.nbody, base.nsite, base.ngeom) != (
+            self.model.nbody,
+            self.model.nsite,
+            self.model.ngeom,
+        ):
+            raise EmulatorError("LandingWorld.variant: the base model is not this world's")
         quat = matrix_to_quat(rot_y(np.radians(tilt_deg)))
         m.body_quat[self._table_body] = quat
         m.site_quat[self._surface_site] = quat

@@ -23,6 +23,7 @@ import numpy as np
 from mujoco import rollout
 
 from app.errors import EmulatorError
+from app.sim.cycle_rollout import clear_at, coarse_kept, cycle_models, fine_returns
 from app.sim.landing_world import LandingCase, LandingWorld, surface_normal_W
 
 SEPARATED_S = 0.03
@@ -70,7 +71,10 @@ class LandingOutcomes:
     peak_rate_rad_s: np.ndarray
     """(n,) largest flange speed [m/s] and angular rate [rad/s]."""
     case_steps: np.ndarray
-    """(n,) physics steps rolled out per case (to the end of its last chunk)."""
+    """(n,) physics steps rolled out per case (to the end of its last chunk; coarse and
+    fine, the speculative coarse ones not kept included)."""
+    t_rolled_s: np.ndarray
+    """(n,) simulated time each case was rolled out to (the end of its last chunk) [s]."""
 
 
 class _Track:
@@ -97,11 +101,13 @@ class _Track:
         self.t_end = np.nan
         self.v_out = np.full(3, np.nan)
         self.steps = 0
+        """Physics steps rolled out (coarse and fine; speculative ones not kept included)."""
+        self.t_rolled = 0.0
 
     def update(self, r: dict[str, np.ndarray]) -> bool:
         """Take one chunk (arrays over its steps); True once the landing is decided."""
         t = r["t"]
-        self.steps += len(t)
+        self.t_rolled = float(t[-1])
         foot = np.linalg.norm(r["foot_force_W"], axis=-1)  # (k, n_feet)
         hull = np.linalg.norm(r["hull_force_W"], axis=-1) > 0.0
         contact = (foot > 0.0).any(axis=-1) | hull
@@ -154,38 +160,43 @@ def roll_landings(
     threads: int = 1,
     window_s: float | Sequence[float] = 1.5,
     chunk_steps: int = 100,
+    coarse_steps: bool = True,
 ) -> LandingOutcomes:
     """Land every case in the reference world (batched; ``threads`` MuJoCo threads).
 
     window_s: time allowed after touch-down (and before it) to leave or come to rest [s],
     one for all or one per case. chunk_steps: physics steps per rollout call; decided
-    cases drop out between calls.
+    cases drop out between calls. coarse_steps: flights clear of the table in one step
+    per control cycle (app.sim.cycle_rollout); False: the world's own steps throughout
+    (the reference the coarse ones are tested against).
     """
     if not cases:
         raise EmulatorError("roll_landings: no cases")
-    models: list[mujoco.MjModel] = []
-    variants: dict[tuple[float, float, float], mujoco.MjModel] = {}
-    for c in cases:
-        key = (c.tilt_deg, c.friction, c.gravity_m_s2)
-        if key not in variants:
-            variants[key] = world.variant(*key)
-        models.append(variants[key])
+    keys = [(c.tilt_deg, c.friction, c.gravity_m_s2) for c in cases]
+    sub = world.cfg.loop.physics_substeps
+    fast = coarse_steps and sub > 1
+    surfaces = list(dict.fromkeys(keys))
+    gaps = {k: cycle_models(world, sub, k) for k in surfaces} if fast else {}
+    fine = {k: gaps[k].fine if fast else world.variant(*k) for k in surfaces}
     state = np.stack([world.initial_state(c) for c in cases])
     windows = np.broadcast_to(np.asarray(window_s, dtype=float), (len(cases),))
     normals = [surface_normal_W(c.tilt_deg) for c in cases]
     tracks = [_Track(n, float(w)) for n, w in zip(normals, windows, strict=True)]
-    datas = [mujoco.MjData(world.model) for _ in range(max(1, threads))]
+    model0 = fine[keys[0]]  # every variant has its sizes
+    datas = [mujoco.MjData(model0) for _ in range(max(1, threads))]
+    gap_data = mujoco.MjData(model0)
+    coarse = [fast and clear_at(gaps[k], gap_data, s) for k, s in zip(keys, state, strict=True)]
     active = list(range(len(cases)))
     # Outputs allocated once and reused (views of the first k rows); the inputs are built
-    # here with the world's state size, so mujoco's per-call checks are skipped.
+    # here with the model's state size, so mujoco's per-call checks are skipped.
     st_buf = np.empty((len(cases), chunk_steps, state.shape[1]))
-    se_buf = np.empty((len(cases), chunk_steps, world.model.nsensordata))
+    se_buf = np.empty((len(cases), chunk_steps, model0.nsensordata))
     with rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
         while active:
             k = len(active)
             st, se = st_buf[:k], se_buf[:k]
             pool.rollout(
-                [models[i] for i in active],
+                [gaps[keys[i]].coarse if coarse[i] else fine[keys[i]] for i in active],
                 datas,
                 np.ascontiguousarray(state[active]),
                 nstep=chunk_steps,
@@ -193,14 +204,23 @@ def roll_landings(
                 sensordata=se,
                 skip_checks=True,
             )
-            state[active] = st[:, -1]
             vals = world.read(st, se)
-            active = [i for j, i in enumerate(active) if not tracks[i].update(_row(vals, j))]
+            still = []
+            for j, i in enumerate(active):
+                tracks[i].steps += chunk_steps
+                kept = chunk_steps
+                if coarse[i]:
+                    kept = coarse_kept(gaps[keys[i]], gap_data, st[j], se[j])
+                    coarse[i] = kept == chunk_steps
+                else:
+                    coarse[i] = fast and fine_returns(gaps[keys[i]], se[j])
+                if kept > 0:
+                    state[i] = st[j, kept - 1]
+                    if tracks[i].update({n: v[j, :kept] for n, v in vals.items()}):
+                        continue
+                still.append(i)
+            active = still
     return _outcomes(tracks)
-
-
-def _row(vals: dict[str, np.ndarray], j: int) -> dict[str, np.ndarray]:
-    return {k: v[j] for k, v in vals.items()}
 
 
 def _outcomes(tracks: list[_Track]) -> LandingOutcomes:
@@ -230,4 +250,5 @@ def _outcomes(tracks: list[_Track]) -> LandingOutcomes:
         peak_flange_speed_m_s=arr("peak_v_flange"),
         peak_rate_rad_s=arr("peak_rate"),
         case_steps=arr("steps", int),
+        t_rolled_s=arr("t_rolled"),
     )

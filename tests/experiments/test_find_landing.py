@@ -126,7 +126,13 @@ def test_batched_segmented_rollout_gives_the_plain_verdicts(cfg):
     horizon = int((coarse.WINDOW_S + 0.5) / world.model.opt.timestep)  # touch-down + window
     for i, row in enumerate(batched):
         one = coarse.CoarseBatch(wcfg, cases[i : i + 1], gravity[i : i + 1], 3600.0)
-        out = roll_landings(world, list(one.cases), window_s=coarse.WINDOW_S, chunk_steps=horizon)
+        out = roll_landings(
+            world,
+            list(one.cases),
+            window_s=coarse.WINDOW_S,
+            chunk_steps=horizon,
+            coarse_steps=False,
+        )
         assert out.case_steps[0] == horizon  # one segment: the plain rollout
         (plain,) = coarse.landing_rows(world, one, out)
         assert {k: row[k] for k in VERDICTS} == {k: plain[k] for k in VERDICTS}, specs[i]

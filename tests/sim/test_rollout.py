@@ -159,3 +159,54 @@ def test_no_approach_speed_means_no_contact(world):
     """A robot that does not move toward the surface never touches it within the window."""
     out = roll_landings(world, [_case(approach_velocity_m_s=0.0)], window_s=0.05)
     assert out.kind[0] == "no contact" and not out.contact[0]
+
+
+def test_flights_in_coarse_steps_give_the_outcomes_of_the_world_steps(world):
+    """Flights clear of the table in 1 ms steps (app.sim.cycle_rollout) land as the world's
+    own 0.5 ms steps throughout do: one-foot landings that rock and touch again after
+    long flights (the benchmark's), a tilted, rolled, sliding and spinning one, a level
+    one, and one still on the slope when its window closes.
+
+    Tolerances: touch-down is exact (the start, 1 mm from the table, is taken in the
+    world's steps up to it); contact is always in the world's steps, so what differs is
+    RK4's error in the flights (~5e-7 of the limbs' speed at 1 ms): kinds and counts
+    equal, restitution and forces to 1e-5 relative (measured <= 1e-7). A landing is
+    decided, and its flange box and F/T peaks sampled, at the coarse steps' 1 ms in a
+    flight: decision times to one coarse step, the flange box to its speed over it, the
+    F/T peaks to 1e-3 N (N m) (measured 5e-4, still on the slope at the window's end)."""
+    g_bench = 9.80665e-6
+    cases = [
+        _case(approach_velocity_m_s=0.051, pitch_deg=14.7, gravity_m_s2=g_bench),
+        _case(approach_velocity_m_s=0.177, pitch_deg=12.9, gravity_m_s2=g_bench),
+        _case(
+            tilt_deg=12.0,
+            roll_deg=3.0,
+            pitch_deg=8.0,
+            tangential_velocity_m_s=0.03,
+            yaw_rate_rad_s=0.2,
+        ),
+        _case(),
+        _case(approach_velocity_m_s=0.02, pitch_deg=15.0, tilt_deg=15.0, friction=0.9),
+    ]
+    fast = roll_landings(world, cases, threads=2, window_s=3.0)
+    exact = roll_landings(world, cases, threads=2, window_s=3.0, coarse_steps=False)
+    h = world.model.opt.timestep
+    world_steps = np.round(fast.t_rolled_s / h)
+    assert (fast.case_steps < world_steps)[:3].all()  # flights in coarse steps
+    assert fast.case_steps[0] < 0.7 * world_steps[0]  # 2 s of it, then contact again
+    assert list(exact.kind) == ["left"] * 4 + ["window"]
+    for name in ("contact", "kind", "feet_max", "hull_contact"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(exact, name), err_msg=name)
+    np.testing.assert_array_equal(fast.t_touch_s, exact.t_touch_s)
+    np.testing.assert_array_equal(fast.v_in_W, exact.v_in_W)
+    for name in ("restitution", "peak_force_N", "peak_foot_force_N"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(exact, name), rtol=1e-5)
+    np.testing.assert_allclose(fast.v_out_W, exact.v_out_W, rtol=1e-5, atol=1e-9)
+    coarse_s = world.cfg.loop.dt
+    np.testing.assert_allclose(fast.t_end_s, exact.t_end_s, atol=coarse_s)
+    sweep_m = (exact.peak_flange_speed_m_s * coarse_s)[:, None]
+    assert (np.abs(fast.flange_min_W - exact.flange_min_W) <= sweep_m).all()
+    assert (np.abs(fast.flange_max_W - exact.flange_max_W) <= sweep_m).all()
+    np.testing.assert_allclose(fast.peak_wrench_S, exact.peak_wrench_S, atol=1e-3)
+    for name in ("peak_flange_speed_m_s", "peak_rate_rad_s"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(exact, name), rtol=1e-4)
