@@ -77,81 +77,124 @@ class LandingOutcomes:
     """(n,) simulated time each case was rolled out to (the end of its last chunk) [s]."""
 
 
-class _Track:
-    """Running landing metrics of one case, fed chunk by chunk of rolled-out steps."""
+_ENDS = ("left", "rest", "window", "no contact")
+"""How a landing can end, in the order that decides a tie within one step."""
 
-    def __init__(self, normal_W: np.ndarray, window_s: float) -> None:
-        self.normal = normal_W
-        self.window_s = window_s
-        self.t_touch = np.nan
-        self.last_contact_t = -np.inf
-        self.last_busy_t = -np.inf
+
+class _Tracks:
+    """Running landing metrics of every case, fed chunk by chunk of rolled-out steps (all
+    the chunk's cases at once: numpy over (cases, steps))."""
+
+    def __init__(self, normals_W: np.ndarray, windows_s: np.ndarray) -> None:
+        n = len(normals_W)
+        self.normal = normals_W
+        self.window_s = windows_s
+        self.t_touch = np.full(n, np.nan)
+        self.last_contact_t = np.full(n, -np.inf)
+        self.last_busy_t = np.full(n, -np.inf)
         """Last step that was not slow-and-in-contact (for the rest test)."""
-        self.v_in = np.full(3, np.nan)
-        self.peak_force = 0.0
-        self.peak_foot_force = 0.0
-        self.feet_max = 0
-        self.hull = False
-        self.peak_wrench = np.zeros(6)
-        self.flange_min = np.full(3, np.inf)
-        self.flange_max = np.full(3, -np.inf)
-        self.peak_v_flange = 0.0
-        self.peak_rate = 0.0
-        self.kind = ""
-        self.t_end = np.nan
-        self.v_out = np.full(3, np.nan)
-        self.steps = 0
+        self.v_in = np.full((n, 3), np.nan)
+        self.peak_force = np.zeros(n)
+        self.peak_foot_force = np.zeros(n)
+        self.feet_max = np.zeros(n, dtype=int)
+        self.hull = np.zeros(n, dtype=bool)
+        self.peak_wrench = np.zeros((n, 6))
+        self.flange_min = np.full((n, 3), np.inf)
+        self.flange_max = np.full((n, 3), -np.inf)
+        self.peak_v_flange = np.zeros(n)
+        self.peak_rate = np.zeros(n)
+        self.kind = np.full(n, "", dtype=object)
+        self.t_end = np.full(n, np.nan)
+        self.v_out = np.full((n, 3), np.nan)
+        self.steps = np.zeros(n, dtype=int)
         """Physics steps rolled out (coarse and fine; speculative ones not kept included)."""
-        self.t_rolled = 0.0
+        self.t_rolled = np.zeros(n)
 
-    def update(self, r: dict[str, np.ndarray]) -> bool:
-        """Take one chunk (arrays over its steps); True once the landing is decided."""
+    def update(self, cases: np.ndarray, r: dict[str, np.ndarray], kept: np.ndarray) -> np.ndarray:
+        """Take one chunk: rows of r (arrays over (k cases, steps)) for cases (k,), of
+        which the first kept (k,) >= 1 steps count; -> (k,) bool, the landing is decided."""
         t = r["t"]
-        self.t_rolled = float(t[-1])
-        foot = np.linalg.norm(r["foot_force_W"], axis=-1)  # (k, n_feet)
+        rows = np.arange(len(cases))
+        valid = np.arange(t.shape[1]) < kept[:, None]
+        self.t_rolled[cases] = t[rows, kept - 1]
+        foot = np.linalg.norm(r["foot_force_W"], axis=-1)  # (k, n, n_feet)
         hull = np.linalg.norm(r["hull_force_W"], axis=-1) > 0.0
-        contact = (foot > 0.0).any(axis=-1) | hull
-        if np.isnan(self.t_touch) and contact.any():
-            first = int(np.argmax(contact))
-            self.t_touch, self.v_in = float(t[first]), r["vcom_W"][first].copy()
-        touched = t >= self.t_touch  # all False while t_touch is nan
-        last_c = np.maximum.accumulate(np.where(contact, t, self.last_contact_t))
+        contact = ((foot > 0.0).any(axis=-1) | hull) & valid
+        first = np.isnan(self.t_touch[cases]) & contact.any(axis=1)
+        at = np.argmax(contact, axis=1)
+        self.t_touch[cases[first]] = t[rows[first], at[first]]
+        self.v_in[cases[first]] = r["vcom_W"][rows[first], at[first]]
+        t_touch = self.t_touch[cases][:, None]
+        touched = t >= t_touch  # all False while t_touch is nan
+        last_c = np.maximum.accumulate(
+            np.where(contact, t, self.last_contact_t[cases][:, None]), axis=1
+        )
         speed = np.linalg.norm(r["vcom_W"], axis=-1)
         rate = np.linalg.norm(r["w_W"], axis=-1)
         slow = contact & (speed < REST_SPEED_M_S) & (rate < REST_RATE_RAD_S)
-        last_busy = np.maximum.accumulate(np.where(slow, self.last_busy_t, t))
-        left = touched & ~contact & (t - last_c >= SEPARATED_S) & (r["vcom_W"] @ self.normal > 0)
-        rest = touched & slow & (t - last_busy >= REST_S)
-        late = (t - np.nan_to_num(self.t_touch, nan=0.0)) >= self.window_s
-        ends = {"left": left, "rest": rest, "window": late & touched, "no contact": late & ~touched}
-        hits = {k: int(np.argmax(v)) for k, v in ends.items() if v.any()}
-        stop = min(hits.values()) if hits else len(t) - 1
-        self._peaks(r, foot, hull, slice(0, stop + 1))
-        self.last_contact_t, self.last_busy_t = float(last_c[stop]), float(last_busy[stop])
-        if not hits:
-            return False
-        self.kind = min(hits, key=lambda k: hits[k])
-        self.t_end = {
-            "left": float(last_c[stop]),
-            "rest": float(last_busy[stop]),
-        }.get(self.kind, float(t[stop]))
-        self.v_out = r["vcom_W"][stop].copy()
-        return True
+        last_busy = np.maximum.accumulate(
+            np.where(slow, self.last_busy_t[cases][:, None], t), axis=1
+        )
+        away = np.einsum("knj,kj->kn", r["vcom_W"], self.normal[cases]) > 0
+        late = (t - np.nan_to_num(t_touch, nan=0.0)) >= self.window_s[cases][:, None]
+        ends = (
+            np.stack(
+                [
+                    touched & ~contact & (t - last_c >= SEPARATED_S) & away,
+                    touched & slow & (t - last_busy >= REST_S),
+                    late & touched,
+                    late & ~touched,
+                ]
+            )
+            & valid
+        )  # (4, k, n), in _ENDS' order
+        ended = ends.any(axis=0)
+        decided = ended.any(axis=1)
+        stop = np.where(decided, np.argmax(ended, axis=1), kept - 1)
+        self._peaks(cases, r, foot, hull, np.arange(t.shape[1]) <= stop[:, None])
+        self.last_contact_t[cases] = last_c[rows, stop]
+        self.last_busy_t[cases] = last_busy[rows, stop]
+        d, c = rows[decided], cases[decided]
+        kind = np.argmax(ends[:, d, stop[d]], axis=0)
+        self.kind[c] = np.asarray(_ENDS, dtype=object)[kind]
+        self.t_end[c] = np.select(
+            [kind == 0, kind == 1], [last_c[d, stop[d]], last_busy[d, stop[d]]], t[d, stop[d]]
+        )
+        self.v_out[c] = r["vcom_W"][d, stop[d]]
+        return decided
 
     def _peaks(
-        self, r: dict[str, np.ndarray], foot: np.ndarray, hull: np.ndarray, k: slice
+        self,
+        cases: np.ndarray,
+        r: dict[str, np.ndarray],
+        foot: np.ndarray,
+        hull: np.ndarray,
+        m: np.ndarray,
     ) -> None:
-        total = np.linalg.norm(r["foot_force_W"][k].sum(axis=-2) + r["hull_force_W"][k], axis=-1)
-        self.peak_force = max(self.peak_force, float(total.max()))
-        self.peak_foot_force = max(self.peak_foot_force, float(foot[k].max()))
-        self.feet_max = max(self.feet_max, int((foot[k] > 0.0).sum(axis=-1).max()))
-        self.hull = self.hull or bool(hull[k].any())
-        self.peak_wrench = np.maximum(self.peak_wrench, np.abs(r["wrench_S"][k]).max(axis=0))
-        self.flange_min = np.minimum(self.flange_min, r["flange_W"][k].min(axis=0))
-        self.flange_max = np.maximum(self.flange_max, r["flange_W"][k].max(axis=0))
-        v_fl = np.linalg.norm(r["v_flange_W"][k], axis=-1).max()
-        self.peak_v_flange = max(self.peak_v_flange, float(v_fl))
-        self.peak_rate = max(self.peak_rate, float(np.linalg.norm(r["w_W"][k], axis=-1).max()))
+        """Peaks over the steps m (k, n) of the chunk."""
+        m3 = m[..., None]
+        total = np.linalg.norm(r["foot_force_W"].sum(axis=-2) + r["hull_force_W"], axis=-1)
+        self.peak_force[cases] = np.maximum(
+            self.peak_force[cases], np.where(m, total, 0.0).max(axis=1)
+        )
+        peak_foot = np.where(m3, foot, 0.0).max(axis=(1, 2))
+        self.peak_foot_force[cases] = np.maximum(self.peak_foot_force[cases], peak_foot)
+        feet = np.where(m, (foot > 0.0).sum(axis=-1), 0).max(axis=1)
+        self.feet_max[cases] = np.maximum(self.feet_max[cases], feet)
+        self.hull[cases] |= (hull & m).any(axis=1)
+        wrench = np.where(m3, np.abs(r["wrench_S"]), 0.0).max(axis=1)
+        self.peak_wrench[cases] = np.maximum(self.peak_wrench[cases], wrench)
+        fl = r["flange_W"]
+        self.flange_min[cases] = np.minimum(
+            self.flange_min[cases], np.where(m3, fl, np.inf).min(axis=1)
+        )
+        self.flange_max[cases] = np.maximum(
+            self.flange_max[cases], np.where(m3, fl, -np.inf).max(axis=1)
+        )
+        v_fl = np.where(m, np.linalg.norm(r["v_flange_W"], axis=-1), 0.0).max(axis=1)
+        self.peak_v_flange[cases] = np.maximum(self.peak_v_flange[cases], v_fl)
+        rate = np.where(m, np.linalg.norm(r["w_W"], axis=-1), 0.0).max(axis=1)
+        self.peak_rate[cases] = np.maximum(self.peak_rate[cases], rate)
 
 
 def roll_landings(
@@ -180,8 +223,8 @@ def roll_landings(
     fine = {k: gaps[k].fine if fast else world.variant(*k) for k in surfaces}
     state = np.stack([world.initial_state(c) for c in cases])
     windows = np.broadcast_to(np.asarray(window_s, dtype=float), (len(cases),))
-    normals = [surface_normal_W(c.tilt_deg) for c in cases]
-    tracks = [_Track(n, float(w)) for n, w in zip(normals, windows, strict=True)]
+    normals = np.array([surface_normal_W(c.tilt_deg) for c in cases])
+    tracks = _Tracks(normals, windows.astype(float))
     model0 = fine[keys[0]]  # every variant has its sizes
     datas = [mujoco.MjData(model0) for _ in range(max(1, threads))]
     gap_data = mujoco.MjData(model0)
@@ -205,50 +248,46 @@ def roll_landings(
                 skip_checks=True,
             )
             vals = world.read(st, se)
-            still = []
+            kept = np.full(k, chunk_steps)
             for j, i in enumerate(active):
-                tracks[i].steps += chunk_steps
-                kept = chunk_steps
                 if coarse[i]:
-                    kept = coarse_kept(gaps[keys[i]], gap_data, st[j], se[j])
-                    coarse[i] = kept == chunk_steps
+                    kept[j] = coarse_kept(gaps[keys[i]], gap_data, st[j], se[j])
+                    coarse[i] = kept[j] == chunk_steps
                 else:
                     coarse[i] = fast and fine_returns(gaps[keys[i]], se[j])
-                if kept > 0:
-                    state[i] = st[j, kept - 1]
-                    if tracks[i].update({n: v[j, :kept] for n, v in vals.items()}):
-                        continue
-                still.append(i)
-            active = still
+            rows = np.arange(k)[kept > 0]
+            cases_k = np.asarray(active)
+            tracks.steps[cases_k] += chunk_steps
+            state[cases_k[rows]] = st[rows, kept[rows] - 1]
+            decided = np.zeros(k, dtype=bool)
+            decided[rows] = tracks.update(
+                cases_k[rows], {n: v[rows] for n, v in vals.items()}, kept[rows]
+            )
+            active = [i for i, d in zip(active, decided, strict=True) if not d]
     return _outcomes(tracks)
 
 
-def _outcomes(tracks: list[_Track]) -> LandingOutcomes:
-    def arr(name: str, dtype: type = float) -> np.ndarray:
-        return np.array([getattr(tr, name) for tr in tracks], dtype=dtype)
-
-    v_in, v_out = arr("v_in"), arr("v_out")
-    normals = np.array([tr.normal for tr in tracks])
-    v_in_n = -np.einsum("ij,ij->i", v_in, normals)
+def _outcomes(tr: _Tracks) -> LandingOutcomes:
+    v_in_n = -np.einsum("ij,ij->i", tr.v_in, tr.normal)
     with np.errstate(divide="ignore", invalid="ignore"):
-        e = np.einsum("ij,ij->i", v_out, normals) / v_in_n
+        e = np.einsum("ij,ij->i", tr.v_out, tr.normal) / v_in_n
     return LandingOutcomes(
-        contact=~np.isnan(arr("t_touch")),
-        kind=arr("kind", str),
-        t_touch_s=arr("t_touch"),
-        t_end_s=arr("t_end"),
-        v_in_W=v_in,
-        v_out_W=v_out,
+        contact=~np.isnan(tr.t_touch),
+        kind=tr.kind.astype(str),
+        t_touch_s=tr.t_touch,
+        t_end_s=tr.t_end,
+        v_in_W=tr.v_in,
+        v_out_W=tr.v_out,
         restitution=e,
-        peak_force_N=arr("peak_force"),
-        peak_foot_force_N=arr("peak_foot_force"),
-        feet_max=arr("feet_max", int),
-        hull_contact=arr("hull", bool),
-        peak_wrench_S=arr("peak_wrench"),
-        flange_min_W=arr("flange_min"),
-        flange_max_W=arr("flange_max"),
-        peak_flange_speed_m_s=arr("peak_v_flange"),
-        peak_rate_rad_s=arr("peak_rate"),
-        case_steps=arr("steps", int),
-        t_rolled_s=arr("t_rolled"),
+        peak_force_N=tr.peak_force,
+        peak_foot_force_N=tr.peak_foot_force,
+        feet_max=tr.feet_max,
+        hull_contact=tr.hull,
+        peak_wrench_S=tr.peak_wrench,
+        flange_min_W=tr.flange_min,
+        flange_max_W=tr.flange_max,
+        peak_flange_speed_m_s=tr.peak_v_flange,
+        peak_rate_rad_s=tr.peak_rate,
+        case_steps=tr.steps,
+        t_rolled_s=tr.t_rolled,
     )
