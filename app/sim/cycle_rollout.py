@@ -18,6 +18,11 @@ takes a cycle in one step wherever that is safe and in the fine steps elsewhere:
 - a **fine** stretch takes ``physics_substeps`` steps per cycle, as the world's own model,
   and hands back to coarse steps once the robot is :data:`RETURN_GAP_M` clear again.
 
+:func:`app.sim.rollout.roll_landings` batches the same stretches over many landings
+(:func:`coarse_kept`, :func:`fine_returns`, :func:`clear_at`; :func:`cycle_models` with a
+surface gives a LandingWorld.variant's pair). One coarse step is 1 ms at most: RK4 leaves
+its stability region on the table's overdamped mode (-1760 1/s) above 1.58 ms.
+
 Outputs per control cycle: the state at its end, and the world's sensors as MuJoCo computes
 them at the start of the cycle's last physics step (its middle in fine stretches, as the
 simulated testbed's contact forces after its two steps; its start in coarse stretches,
@@ -36,6 +41,7 @@ import numpy as np
 from mujoco import rollout
 
 from app.errors import EmulatorError
+from app.model.surface import surface_params
 from app.sim.landing_world import STATE_SPEC, LandingWorld
 
 CLEAR_GAP_M = 1e-3
@@ -47,6 +53,9 @@ GAP_CUTOFF_M = 0.01
 """The distance sensors' range: a gap beyond it reads as this [m]."""
 CHUNK_CYCLES = 100
 """Control cycles rolled out per mujoco.rollout call."""
+RK4_STABLE_HS = 2.5
+"""|s| h up to which a coarse step is taken on the table top's fastest mode s: RK4's
+stability region reaches 2.785 on the negative real axis (astro_landing: 1.76 at 1 ms)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +69,9 @@ class CycleModels:
     substeps: int
     n_world_sensors: int
     """The world's own sensordata come first (same addresses as LandingWorld.model's)."""
+    coarse_ok: bool
+    """Coarse steps are taken at all: substeps > 1 and the coarse step inside RK4's
+    stability region on the table top's modes (RK4_STABLE_HS)."""
 
 
 @dataclass(frozen=True)
@@ -104,6 +116,7 @@ def cycle_models(world: LandingWorld, substeps: int, surface: Surface | None = N
                 world.variant(*surface, base=base.coarse),
                 substeps,
                 base.n_world_sensors,
+                base.coarse_ok,
             )
         return models
 
@@ -133,7 +146,10 @@ def _build(world: LandingWorld, substeps: int) -> CycleModels:
         raise EmulatorError("cycle_models: the gap model's state or sensors differ from the world")
     coarse = copy.deepcopy(fine)
     coarse.opt.timestep = fine.opt.timestep * substeps
-    return CycleModels(fine, coarse, substeps, ref.nsensordata)
+    top = surface_params(world.cfg)
+    s_top = np.abs(np.roots([top.top_mass_kg, top.damping_Ns_m, top.stiffness_N_m])).max()
+    ok = substeps > 1 and s_top * coarse.opt.timestep <= RK4_STABLE_HS
+    return CycleModels(fine, coarse, substeps, ref.nsensordata, bool(ok))
 
 
 def _table_colliders(m: mujoco.MjModel) -> list[str]:
@@ -162,7 +178,7 @@ def roll_cycles(
     was_coarse = np.zeros(n, dtype=bool)
     state = np.asarray(state0, dtype=float)
     warm: np.ndarray | None = None  # the constraint solver's warm start, chunk to chunk
-    use_coarse = coarse_steps and sub > 1 and clear_at(models, data_fine, state)
+    use_coarse = coarse_steps and models.coarse_ok and clear_at(models, data_fine, state)
     c = 0
     while c < n:
         k = min(CHUNK_CYCLES, n - c)
@@ -188,7 +204,7 @@ def roll_cycles(
             states[c : c + k] = st[sub - 1 :: sub]
             sensors[c : c + k] = se[sub - 1 :: sub, :ns]
             state = st[-1]
-            use_coarse = coarse_steps and sub > 1 and fine_returns(models, se)
+            use_coarse = coarse_steps and models.coarse_ok and fine_returns(models, se)
             c += k
     return CycleRollout(states=states, sensors=sensors, coarse=was_coarse)
 

@@ -6,11 +6,23 @@ with its own surface tilt, friction and gravity, starts with its lowest point
 :data:`~app.sim.landing_world.START_CLEARANCE_M` above the table, and is rolled out in
 chunks until it has left the surface, come to rest, or run out of time.
 
-Cost: the physics is ~95 % of it (``benchmarks/bench_landing_rollout.py`` prints the
-ratio to a bare ``mujoco.rollout`` of the same steps). It runs at the model's own time
-step: twice that step changed 9 verdicts (F/T range, all feet, safe) among the 512
-candidates of ``mgemu find-landing astro_landing --vary approach_velocity=0.02:0.3
---vary pitch_deg=-20:20``, so the coarse stage keeps it.
+Steps: near and on the table, the model's own time step (0.5 ms): twice that step
+throughout changed 9 verdicts (F/T range, all feet, safe) among the 512 candidates of
+``mgemu find-landing astro_landing --vary approach_velocity=0.02:0.3 --vary
+pitch_deg=-20:20``. Clear of the table, one step per control cycle (1 ms), as the plan
+preview takes them (:mod:`app.sim.cycle_rollout`, whose speculative coarse stretches this
+batches: each case's model in a chunk is its coarse or its fine variant): a one-foot
+landing rocks, flies for 0.2-2 s with its CoM still closing and touches down again, and
+~45 % of its time is such flights. The start is 1 mm from the table, so the flight before
+the first touch-down is already in the world's steps (a closed-form ballistic start would
+save nothing). Outcomes agree with the world's steps throughout (``coarse_steps=False``)
+to ~1e-8 (restitution, forces; ``tests/sim/test_rollout.py``).
+
+Cost: the physics is ~93 % of it (``benchmarks/bench_landing_rollout.py`` prints the
+ratio to a bare ``mujoco.rollout`` of the same simulated time); ~70 % of the steps are
+the fine ones near and on the table, which is what limits it (an RK4 step ~34 µs CPU).
+Coarser flight steps are not possible: the table's overdamped mode (-1760 1/s) leaves
+RK4's stability region above 1.58 ms. One tracker takes each chunk of all cases at once.
 """
 
 from __future__ import annotations
@@ -217,7 +229,7 @@ def roll_landings(
         raise EmulatorError("roll_landings: no cases")
     keys = [(c.tilt_deg, c.friction, c.gravity_m_s2) for c in cases]
     sub = world.cfg.loop.physics_substeps
-    fast = coarse_steps and sub > 1
+    fast = coarse_steps and cycle_models(world, sub).coarse_ok
     surfaces = list(dict.fromkeys(keys))
     gaps = {k: cycle_models(world, sub, k) for k in surfaces} if fast else {}
     fine = {k: gaps[k].fine if fast else world.variant(*k) for k in surfaces}

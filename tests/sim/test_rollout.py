@@ -11,6 +11,7 @@ from app.config import Config, with_values
 from app.maths.rotations import matrix_to_quat
 from app.model.emulated import emulated_body
 from app.model.start_pose import default_start
+from app.sim.cycle_rollout import cycle_models
 from app.sim.landing_world import LandingCase, LandingWorld
 from app.sim.reference import ReferenceWorld
 from app.sim.rollout import roll_landings
@@ -210,3 +211,18 @@ def test_flights_in_coarse_steps_give_the_outcomes_of_the_world_steps(world):
     np.testing.assert_allclose(fast.peak_wrench_S, exact.peak_wrench_S, atol=1e-3)
     for name in ("peak_flange_speed_m_s", "peak_rate_rad_s"):
         np.testing.assert_allclose(getattr(fast, name), getattr(exact, name), rtol=1e-4)
+
+
+def test_no_coarse_steps_outside_rk4s_stability_region_on_the_table():
+    """At 250 Hz with 8 physics steps a cycle (0.5 ms steps, 4 ms cycles) a coarse step
+    would put the table top's -1760 1/s mode at |s| h = 7, outside RK4's stability region
+    (2.785): every step is the world's own, as with coarse_steps=False."""
+    cfg = with_values(_cfg(), {"loop.rate_hz": 250.0, "loop.physics_substeps": 8})
+    world = LandingWorld(cfg)
+    assert world.model.opt.timestep == pytest.approx(5e-4)
+    assert not cycle_models(world, 8).coarse_ok
+    case = _case(approach_velocity_m_s=0.1, pitch_deg=10.0)
+    out = roll_landings(world, [case], window_s=0.5)
+    assert out.case_steps[0] == round(out.t_rolled_s[0] / world.model.opt.timestep)
+    exact = roll_landings(world, [case], window_s=0.5, coarse_steps=False)
+    assert out.restitution[0] == exact.restitution[0]
