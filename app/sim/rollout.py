@@ -16,7 +16,9 @@ landing rocks, flies for 0.2-2 s with its CoM still closing and touches down aga
 ~45 % of its time is such flights. The start is 1 mm from the table, so the flight before
 the first touch-down is already in the world's steps (a closed-form ballistic start would
 save nothing). Outcomes agree with the world's steps throughout (``coarse_steps=False``)
-to ~1e-8 (restitution, forces; ``tests/sim/test_rollout.py``).
+to ~1e-8 (restitution, forces; ``tests/sim/test_rollout.py``); on a 16 x 32 grid of
+those ranges (stance, Itokawa, 8 s windows) every verdict of the coarse stage is the same,
+with 1.37x fewer steps.
 
 Cost: the physics is ~93 % of it (``benchmarks/bench_landing_rollout.py`` prints the
 ratio to a bare ``mujoco.rollout`` of the same simulated time); ~70 % of the steps are

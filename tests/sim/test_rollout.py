@@ -174,7 +174,9 @@ def test_flights_in_coarse_steps_give_the_outcomes_of_the_world_steps(world):
     equal, restitution and forces to 1e-5 relative (measured <= 1e-7). A landing is
     decided, and its flange box and F/T peaks sampled, at the coarse steps' 1 ms in a
     flight: decision times to one coarse step, the flange box to its speed over it, the
-    F/T peaks to 1e-3 N (N m) (measured 5e-4, still on the slope at the window's end)."""
+    F/T peaks to 1e-3 N (N m) (measured 5e-4, still on the slope at the window's end). The
+    velocity at a window's close is no rebound and is not compared: the two clocks, sums
+    of 1 and 0.5 ms steps, may round the close one fine step apart."""
     g_bench = 9.80665e-6
     cases = [
         _case(approach_velocity_m_s=0.051, pitch_deg=14.7, gravity_m_s2=g_bench),
@@ -200,9 +202,11 @@ def test_flights_in_coarse_steps_give_the_outcomes_of_the_world_steps(world):
         np.testing.assert_array_equal(getattr(fast, name), getattr(exact, name), err_msg=name)
     np.testing.assert_array_equal(fast.t_touch_s, exact.t_touch_s)
     np.testing.assert_array_equal(fast.v_in_W, exact.v_in_W)
-    for name in ("restitution", "peak_force_N", "peak_foot_force_N"):
+    for name in ("peak_force_N", "peak_foot_force_N"):
         np.testing.assert_allclose(getattr(fast, name), getattr(exact, name), rtol=1e-5)
-    np.testing.assert_allclose(fast.v_out_W, exact.v_out_W, rtol=1e-5, atol=1e-9)
+    left = exact.kind == "left"
+    np.testing.assert_allclose(fast.restitution[left], exact.restitution[left], rtol=1e-5)
+    np.testing.assert_allclose(fast.v_out_W[left], exact.v_out_W[left], rtol=1e-5, atol=1e-9)
     coarse_s = world.cfg.loop.dt
     np.testing.assert_allclose(fast.t_end_s, exact.t_end_s, atol=coarse_s)
     sweep_m = (exact.peak_flange_speed_m_s * coarse_s)[:, None]
