@@ -102,8 +102,6 @@ def cycle_models(world: LandingWorld, substeps: int, surface: Surface | None = N
     and kept with the world; surface: the models of that LandingWorld.variant instead."""
     with _MODELS_LOCK:
         kept = _MODELS.setdefault(world, {})
-        if len(kept) >= _MODELS_KEPT:
-            kept.clear()
         base = kept.get((substeps, None))
         if base is None:
             base = kept[(substeps, None)] = _build(world, substeps)
@@ -111,6 +109,9 @@ def cycle_models(world: LandingWorld, substeps: int, surface: Surface | None = N
             return base
         models = kept.get((substeps, surface))
         if models is None:
+            if len(kept) >= _MODELS_KEPT:  # drop the variants, keep the compiled bases
+                for key in [key for key in kept if key[1] is not None]:
+                    del kept[key]
             models = kept[(substeps, surface)] = CycleModels(
                 world.variant(*surface, base=base.fine),
                 world.variant(*surface, base=base.coarse),
