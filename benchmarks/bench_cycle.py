@@ -24,7 +24,9 @@ figures of issue 12, each a ratio or a rate measured in this run:
 - ``headless_rtf_cpu``: the same run's simulated s / CPU s of the whole run (model build,
   loop, recorder process): what a loaded machine cannot distort;
 - ``rollout_landings_per_s``: 3 s reference-world landings per wall second, batched
-  through :func:`app.sim.rollout.roll_landings` on two MuJoCo threads.
+  through :func:`app.sim.rollout.roll_landings` on two MuJoCo threads (median of three
+  runs, alternating with three in the world's 0.5 ms steps throughout, whose ratio the
+  line before prints).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -141,8 +144,22 @@ def headless_rtf(tmp: Path) -> tuple[float, float]:
     return result.simulated_s / result.loop_wall_s, result.simulated_s / cpu_s
 
 
-def rollout_rate() -> tuple[float, float]:
-    """(reference-world landings per wall second, mean simulated s per landing), batched."""
+class RolloutRate(NamedTuple):
+    """Batched reference-world landings, in both step modes (three runs each, in turn)."""
+
+    per_s: float
+    """Landings per wall second, median (flights in 1 ms steps, the default)."""
+    sim_s: float
+    """Mean simulated time per landing [s]."""
+    ratio: float
+    """per_s / the same median in the world's 0.5 ms steps throughout."""
+    steps: float
+    steps_world: float
+    """Mean physics steps per landing, in the two modes (deterministic)."""
+
+
+def rollout_rate() -> RolloutRate:
+    """The rollout figure: ROLLOUT_CASES landings batched on two MuJoCo threads."""
     cfg = config.load("astro_landing")
     world = LandingWorld(cfg)
     g = cfg.controller.gravity.g_m_s2
@@ -156,10 +173,23 @@ def rollout_rate() -> tuple[float, float]:
         )
     ]
     roll_landings(world, cases[:2], threads=2, window_s=0.1)  # warm up (thread pool, caches)
-    w0 = time.perf_counter()
-    out = roll_landings(world, cases, threads=2, window_s=ROLLOUT_WINDOW_S)
-    wall = time.perf_counter() - w0
-    return len(cases) / wall, float(out.t_rolled_s.mean())
+    rates: dict[bool, list[float]] = {True: [], False: []}
+    outs = {}
+    for _ in range(3):
+        for coarse in (True, False):
+            w0 = time.perf_counter()
+            outs[coarse] = roll_landings(
+                world, cases, threads=2, window_s=ROLLOUT_WINDOW_S, coarse_steps=coarse
+            )
+            rates[coarse].append(len(cases) / (time.perf_counter() - w0))
+    fast, exact = float(np.median(rates[True])), float(np.median(rates[False]))
+    return RolloutRate(
+        per_s=fast,
+        sim_s=float(outs[True].t_rolled_s.mean()),
+        ratio=fast / exact,
+        steps=float(outs[True].case_steps.mean()),
+        steps_world=float(outs[False].case_steps.mean()),
+    )
 
 
 def main() -> None:
@@ -262,7 +292,7 @@ def main() -> None:
     cfg_noref = config.load("astro_landing", ["loop.pacing=free", "experiment.reference=false"])
     s_noref = emulating_session(cfg_noref, None, keep_history=False)
     whole = per_call_us(s_noref.step, n // 3, repeats=3)
-    landings_per_s, landing_s = rollout_rate()
+    landings = rollout_rate()
 
     print(f"bare mj_step of the testbed model: {bare:8.1f} µs   (baseline)")
     for name, us in parts.items():
@@ -281,8 +311,10 @@ def main() -> None:
         f"{whole / (substeps * bare):.2f} x)"
     )
     print(
-        f"batched landings: {ROLLOUT_CASES} cases, {landing_s:.2f} s simulated each on "
-        f"average (window {ROLLOUT_WINDOW_S:g} s), load average {os.getloadavg()[0]:.2f}"
+        f"batched landings: {ROLLOUT_CASES} cases, {landings.sim_s:.2f} s simulated each on "
+        f"average (window {ROLLOUT_WINDOW_S:g} s), load average {os.getloadavg()[0]:.2f}; "
+        f"{landings.steps:.0f} physics steps each ({landings.steps_world:.0f} in the world's "
+        f"0.5 ms steps throughout), {landings.ratio:.2f} x that mode's rate (this run)"
     )
     print(f"cycle_ratio={whole / (substeps * bare):.2f}")
     print(f"cycle_ratio_full={whole_ref / (substeps * bare):.2f}")
@@ -290,7 +322,7 @@ def main() -> None:
     print(f"recorder_cpu_us_per_cycle={rec_cpu:.1f}")
     print(f"headless_rtf={rtf:.2f}")
     print(f"headless_rtf_cpu={rtf_cpu:.2f}")
-    print(f"rollout_landings_per_s={landings_per_s:.1f}")
+    print(f"rollout_landings_per_s={landings.per_s:.1f}")
 
 
 if __name__ == "__main__":
