@@ -88,7 +88,7 @@ class LandingOutcomes:
     """(n,) physics steps rolled out per case (to the end of its last chunk; coarse and
     fine, the speculative coarse ones not kept included)."""
     t_rolled_s: np.ndarray
-    """(n,) simulated time each case was rolled out to (the end of its last chunk) [s]."""
+    """(n,) simulated time each case was rolled out to (its last chunk's last step kept) [s]."""
 
 
 _ENDS = ("left", "rest", "window", "no contact")
@@ -274,9 +274,10 @@ def roll_landings(
             tracks.steps[cases_k] += chunk_steps
             state[cases_k[rows]] = st[rows, kept[rows] - 1]
             decided = np.zeros(k, dtype=bool)
-            decided[rows] = tracks.update(
-                cases_k[rows], {n: v[rows] for n, v in vals.items()}, kept[rows]
-            )
+            if len(rows):
+                decided[rows] = tracks.update(
+                    cases_k[rows], {n: v[rows] for n, v in vals.items()}, kept[rows]
+                )
             active = [i for i, d in zip(active, decided, strict=True) if not d]
     return _outcomes(tracks)
 
