@@ -17,11 +17,36 @@
 
 from __future__ import annotations
 
-from app.recording.cycles import BodySeries, CycleSeries
-from app.recording.export import export_csv
-from app.recording.live import LiveSpec
-from app.recording.process_writer import ProcessRecorder
-from app.recording.reader import SessionLog, read_log
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from app.recording.cycles import BodySeries, CycleSeries
+    from app.recording.export import export_csv
+    from app.recording.live import LiveSpec
+    from app.recording.process_writer import ProcessRecorder
+    from app.recording.reader import SessionLog, read_log
+
+_MODULE_OF = {
+    "BodySeries": "cycles",
+    "CycleSeries": "cycles",
+    "LiveSpec": "live",
+    "ProcessRecorder": "process_writer",
+    "SessionLog": "reader",
+    "export_csv": "export",
+    "read_log": "reader",
+}
+"""Where each name lives: imported on first use, so the recorder child, which imports
+this package for its writing modules, starts without the reader's and the config's
+imports (pydantic: ~0.25 s of its start-up, during which a free-running run waits)."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'app.recording' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"app.recording.{module}"), name)
+
 
 __all__ = [
     "BodySeries",

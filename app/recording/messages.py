@@ -28,11 +28,10 @@ import struct
 from collections.abc import Callable, Mapping
 from functools import cache
 from types import MappingProxyType
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from app.config import Config
 from app.errors import RecordingError
 from app.maths.rotations import quat_normalize
 from app.recording import channels as ch
@@ -46,6 +45,9 @@ from app.types.execution import (
     PlanVerdict,
 )
 from app.types.telemetry import BodyTruth, CycleRecord, Event
+
+if TYPE_CHECKING:
+    from app.config import Config
 
 Msg = dict[str, Any]
 

@@ -27,7 +27,9 @@ import contextlib
 import math
 import multiprocessing as mp
 import os
+import sys
 import time
+import types
 import weakref
 from collections import deque
 from collections.abc import Mapping
@@ -83,19 +85,31 @@ def _close_open_recorders() -> None:
 
 
 def _start(proc: Any) -> None:
-    """Start ``proc``, also from a daemonic process (the engine process is one).
+    """Start ``proc``, also from a daemonic process (the engine process is one), without
+    the parent's main module.
 
     multiprocessing refuses children of daemonic processes, lest they be orphaned; the
     recorder child watches its parent and finalizes the log when it dies, so the guard is
-    lifted for this start only.
+    lifted for this start only. A spawned child first imports the parent's main script
+    (as ``__mp_main__``), and a script's imports (a benchmark's or a program's: mujoco,
+    the compiled controller) took 1-2 s of the recorder's start-up, during which a
+    free-running run waits for its log; the recorder needs nothing of it (its entry point
+    and arguments are the recording package's), so spawn is shown an empty main module
+    for this start.
     """
     me = mp.current_process()
     daemonic = me.daemon
     if daemonic:
         me._config["daemon"] = False  # type: ignore[attr-defined]
+    main = sys.modules.get("__main__")
+    sys.modules["__main__"] = types.ModuleType("__main__")
     try:
         proc.start()
     finally:
+        if main is None:
+            del sys.modules["__main__"]
+        else:
+            sys.modules["__main__"] = main
         if daemonic:
             me._config["daemon"] = True  # type: ignore[attr-defined]
 

@@ -23,14 +23,13 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 from mcap.writer import CompressionType
 
 from app import __version__
-from app.config import Config, validate
 from app.errors import RecordingError
 from app.recording import block_encoder as be
 from app.recording import channels as ch
@@ -41,6 +40,9 @@ from app.recording.cycle_encoder import CycleEncoder
 from app.recording.live import LiveSpec, LiveStream
 from app.types.execution import Attachment
 from app.types.telemetry import CycleRecord, Event
+
+if TYPE_CHECKING:
+    from app.config import Config
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +72,8 @@ def _check_decimate(decimate: Mapping[str, int] | None) -> dict[str, int]:
 
 def _parse_config(config_yaml: str) -> Config:
     """Validated Config of the YAML text (RecordingError if it is not YAML at all)."""
+    from app.config import validate  # the caller's side only: the child never validates
+
     try:
         data = yaml.safe_load(config_yaml)
     except yaml.YAMLError as exc:

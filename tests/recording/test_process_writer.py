@@ -367,3 +367,66 @@ def test_finish_reports_instead_of_raising(tmp_path: Path) -> None:
     status = bad.finish()
     assert not status.complete and "sample time" in (status.reason or "")
     assert (status.records_written, status.records_dropped) == (5, 5)
+
+
+_MAIN_SCRIPT = """
+import sys
+from pathlib import Path
+
+if __name__ == "__mp_main__":  # imported by a spawned child
+    Path(sys.argv[1]).joinpath("child-imported-main").touch()
+
+if __name__ == "__main__":
+    from app.config import Config, to_yaml
+    from app.recording import ProcessRecorder
+
+    main = sys.modules["__main__"]
+    rec = ProcessRecorder(Path(sys.argv[1]) / "m.mcap", to_yaml(Config()))
+    assert sys.modules["__main__"] is main, "the main module was not put back"
+    rec.close()
+    assert rec.written == 0
+"""
+
+
+def test_the_recorder_child_starts_without_the_parents_main_script(tmp_path: Path) -> None:
+    """A spawned recorder child does not import the parent's main script (whose imports,
+    a benchmark's or a program's, delayed the log's start by 1-2 s), and the parent's
+    main module is back in place once it started."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "main_script.py"
+    script.write_text(_MAIN_SCRIPT)
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    done = subprocess.run(
+        [sys.executable, str(script), str(tmp_path)], env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "m.mcap").stat().st_size > 0
+    assert not (tmp_path / "child-imported-main").exists()
+
+
+def test_the_recorder_childs_imports_leave_out_the_config_and_the_reader() -> None:
+    """What the recorder child imports (its entry point, and the writing modules its
+    arguments unpickle into) needs neither the config models (pydantic) nor the log
+    reader: the package's names are imported on first use, and still resolve."""
+    import subprocess
+    import sys
+
+    import app.recording
+
+    code = (
+        "import sys, app.recording.process_child, app.recording.sink\n"
+        "print(sorted(m for m in ('pydantic', 'app.config', 'app.recording.reader', "
+        "'app.recording.export', 'mujoco') if m in sys.modules))"
+    )
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+    for name in app.recording.__all__:
+        assert getattr(app.recording, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        app.recording.nope  # noqa: B018
