@@ -5,7 +5,8 @@ sensor: B is on a free joint, gravity is ``controller.gravity.g_m_s2``. An extra
 at B's origin stands for the emulator's virtual mass (the caller picks it: virtual mass minus
 the robot's own, :func:`app.model.emulated.emulated_body`); a negative one is taken off the
 robot's base, so the world's robot has the virtual mass m itself.
-:func:`app.sim.truth.read_body_truth` is shared with the testbed.
+:func:`app.sim.truth.read_body_truth` (:class:`~app.sim.truth.TruthReader`) is shared
+with the testbed.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from app.errors import EmulatorError
 from app.maths.rotations import quat_to_matrix
 from app.model import mjcf
 from app.model.astro import payload_properties
-from app.sim.truth import read_body_truth
+from app.sim.truth import TruthReader
 from app.types.telemetry import BodyTruth
 
 EXTRA_MASS_TOL_KG = 1e-9
@@ -112,6 +113,7 @@ class ReferenceWorld:
         self._free_dof = self.model.jnt_dofadr[self.model.joint("astro_free").id]
         self._h = self.model.opt.timestep
         self._wrench_ext_W = np.zeros(6)
+        self._truth = TruthReader(self.model, self.data, self.ids)
 
     def reset(
         self,
@@ -165,4 +167,4 @@ class ReferenceWorld:
 
     def truth(self) -> BodyTruth:
         """Ground truth of the free-floating robot."""
-        return read_body_truth(self.model, self.data, self.ids)
+        return self._truth.read()

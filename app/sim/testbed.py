@@ -38,7 +38,7 @@ from app.sim.arm_interface import ArmInterface
 from app.sim.limb_gravity import LimbGravityCompensation
 from app.sim.reference import RobotIds, apply_wrench_at_origin
 from app.sim.sensor_model import SensorModel
-from app.sim.truth import read_body_truth
+from app.sim.truth import TruthReader
 from app.types.rig import ArmState, DriverHealth, RigTruth, WrenchSample
 
 LEVEL_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -214,6 +214,7 @@ class SimRig:
         """Their mean, sign flipped (true_wrench_S)."""
         _scaled_sum(self._ft_steps, 1.0, np.zeros(6))  # compiled (or loaded) before a cycle
         self._base = self.ids.base_body
+        self._truth = TruthReader(m, d, self.ids)
         self._ik = DifferentialIK.from_config(cfg.arm)
         self._T_F_base = self._flange_to_base()
         self._wrench_ext_W = np.zeros(6)
@@ -296,7 +297,7 @@ class SimRig:
         on each call: the session asks only when it logs, keeps or shows it)."""
         self.truth_reads += 1
         return RigTruth(
-            robot=read_body_truth(self.model, self.data, self.ids),
+            robot=self._truth.read(),
             q_arm_rad=self.q_arm_rad.copy(),
             p_feet_W=self.data.geom_xpos[self.ids.foot_geoms].copy(),
         )

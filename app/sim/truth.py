@@ -2,8 +2,8 @@ r"""Ground truth of the robot in a MuJoCo world (testbed or reference), for anal
 
 Two ways to one truth, sharing their maths:
 
-- :func:`read_body_truth`: the robot's state now, from a world's data (the session's
-  per-cycle records, the reference world);
+- :func:`read_body_truth` (:class:`TruthReader`, bound to one world's data): the robot's
+  state now, from a world's data (the session's per-cycle records, the reference world);
 - :class:`TruthTape`: a world's raw state (qpos, qvel and the feet's contact forces) copied
   into preallocated rows at the end of chosen cycles, the truth of every row derived once
   after the run (:meth:`TruthTape.truth`, a :class:`~app.types.telemetry.BodyTruth` whose
@@ -155,12 +155,28 @@ def _body_truth(
     )
 
 
+class TruthReader:
+    """:func:`read_body_truth` bound to one world's data: its rows looked up once, so a
+    world read every cycle (the testbed, the reference world) pays ~3 µs less a read;
+    the same passes and numpy, the same bits."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> None:
+        self.model, self.data, self.ids = model, data, ids
+        self._kinematics = _Kinematics(model, data, ids)
+        self._qpos = data.qpos
+        self._limb_qpos = ids.limb_qpos
+
+    def read(self) -> BodyTruth:
+        """Ground truth of the robot at the current qpos/qvel (contact forces: last step)."""
+        r = _Readout(np.empty(3), np.empty(4), np.empty(6), np.empty(3), np.empty(3))
+        self._kinematics.into(*r)
+        feet = foot_forces_W(self.model, self.data, self.ids)
+        return _body_truth(self.model, self.ids, r, self._qpos[self._limb_qpos], feet)
+
+
 def read_body_truth(model: mujoco.MjModel, data: mujoco.MjData, ids: RobotIds) -> BodyTruth:
     """Ground truth of the robot at the current qpos/qvel (contact forces: last step)."""
-    r = _Readout.empty()
-    _Kinematics(model, data, ids).into(*r)
-    feet = foot_forces_W(model, data, ids)
-    return _body_truth(model, ids, r, data.qpos[ids.limb_qpos], feet)
+    return TruthReader(model, data, ids).read()
 
 
 def stack_truths(truths: Sequence[BodyTruth]) -> BodyTruth:

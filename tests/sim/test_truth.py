@@ -46,20 +46,23 @@ def test_taped_testbed_truth_is_the_per_cycle_truth():
 @pytest.mark.parametrize("extra_kg", [2.0, -0.5])
 def test_taped_reference_truth_takes_the_virtual_mass_out_as_read_body_truth(extra_kg: float):
     """In the reference world (a virtual mass added at B, or taken off its base) the taped
-    com and com velocity are read_body_truth's, bit for bit, through a bounce."""
+    com and com velocity are read_body_truth's, bit for bit, through a bounce, and so is
+    what the world's own reader (bound once, at construction) reads every cycle."""
     cfg = Config()
     world = ReferenceWorld(cfg, extra_kg, np.full(3, 0.01))
     world.reset(
         np.array([0.6, 0.0, 0.3]), np.array([1.0, 0, 0, 0]), np.r_[0.02, 0, -0.4, 0, 0.3, 0]
     )
     tape = TruthTape(world.model, world.ids, 400)
-    truths = []
+    truths, bound = [], []
     for _ in range(400):
         world.step(cfg.loop.dt)
         tape.record(world.data)
         truths.append(read_body_truth(world.model, world.data, world.ids))
+        bound.append(world.truth())
     taped = tape.truth()
     _assert_same(taped, stack_truths(truths))
+    _assert_same(taped, stack_truths(bound))
     assert np.abs(taped.com_W - taped.p_B_W).max() > 0.0
     assert np.linalg.norm(taped.foot_force_W, axis=-1).max() > 0.0
 
