@@ -7,8 +7,9 @@ stepped one control cycle at a time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from app.model.emulated import check_reference_body, emulated_body
 from app.model.start_pose import default_start
 from app.types.rig import ArmState, Rig, RigTruth
 from app.types.telemetry import BodyTruth, CycleRecord, Event
+
+if TYPE_CHECKING:
+    from app.sim.reference_ahead import ReferenceAhead
 
 _ZERO7 = np.zeros(7)
 
@@ -81,12 +85,17 @@ class Session:
         recorder: Any | None = None,
         keep_history: bool = True,
         truth_every_cycle: bool | None = None,
+        reference_ahead: bool = False,
     ):
         """keep_history: keep every cycle in memory for the end-of-run summary (headless
         runs); the interactive engine, which may run for hours, does not.
         truth_every_cycle: read the rig's ground truth into every cycle record; None (the
         default): when something uses it (a recorder or the history). Without it the
-        records carry no truth and the rig computes none (ask :meth:`truth`)."""
+        records carry no truth and the rig computes none (ask :meth:`truth`).
+        reference_ahead: roll the reference world out ahead of the loop on a worker
+        thread from the emulation's start (:mod:`app.sim.reference_ahead`: the same
+        truths to the last bit, its physics off the loop's core), for free-running runs
+        with no push in their schedule; the paced engine steps it in its cycle."""
         self.cfg = cfg
         self.dt = cfg.loop.dt
         self.recorder = recorder
@@ -102,6 +111,8 @@ class Session:
         # models) is done before it, not between its HELLO and the first cycle.
         self.rig = rig if rig is not None else make_rig(cfg)
         self.reference = None
+        self._reference_ahead = reference_ahead and math.isinf(self.schedule.pulse_start_s)
+        self._ahead: ReferenceAhead | None = None
         if with_reference:
             from app.sim.reference import ReferenceWorld
 
@@ -258,6 +269,17 @@ class Session:
             raise EmulatorError("the reference world needs a simulated rig's ground truth")
         robot = truth.robot
         self.reference.reset(robot.p_B_W, robot.quat_W_B, self.schedule.twist0_W, None)
+        if self._reference_ahead:
+            from app.sim.reference_ahead import ReferenceAhead
+
+            self.close_reference_ahead()
+            self._ahead = ReferenceAhead(self.reference, self.dt)
+
+    def close_reference_ahead(self) -> None:
+        """Stop the reference world's worker thread, if one runs (reference_ahead)."""
+        if self._ahead is not None:
+            self._ahead.close()
+            self._ahead = None
 
     def step(self) -> CycleRecord:
         """Run one control cycle and advance the rig (and reference world) by dt."""
@@ -332,7 +354,9 @@ class Session:
         self.rig.advance(self.dt)
         truth = self.rig.truth() if self.truth_every_cycle else None
         ref = None
-        if self.reference is not None and self.controller.mode == "emulate":
+        if self._ahead is not None and self.controller.mode == "emulate":
+            ref = self._ahead.next()  # no push in the schedule: nothing to tell it
+        elif self.reference is not None and self.controller.mode == "emulate":
             if self._pulse_to_reference:  # the pulse as it has been since it changed
                 self.reference.apply_external_wrench_W(sch.pulse(t))
                 self._pulse_to_reference = False
@@ -347,6 +371,7 @@ class Session:
     def finish(self, reason: str = "experiment finished") -> None:
         """Stop the arm and close the safety supervisor's run."""
         self.rig.arm.stop()
+        self.close_reference_ahead()
         sup = self.controller.safety
         if sup.state.name in ("ARMED", "RUNNING", "PAUSED"):
             sup.stop(self.t_s, reason)

@@ -242,7 +242,7 @@ def run_experiment(
     rig: the rig to run on (default: the one the config names)."""
     recorder = None if out is None else _open_log(cfg, out)
     log_state = None
-    session = Session(cfg, rig=rig, recorder=recorder)
+    session = Session(cfg, rig=rig, recorder=recorder, reference_ahead=True)
     total = session.schedule.duration_s - session.schedule.t_begin
     try:
         session.start()
@@ -262,6 +262,7 @@ def run_experiment(
         simulated_s = session.t_s - t_first
         session.finish()
     finally:
+        session.close_reference_ahead()
         session.rig.close()
         if recorder is not None:
             log_state = recorder.finish()  # never raises: the summary says what happened

@@ -91,17 +91,7 @@ def cycle_models(world: LandingWorld, substeps: int) -> CycleModels:
 
 def _build(world: LandingWorld, substeps: int) -> CycleModels:
     spec = world.spec()
-    geoms = _table_colliders(world.model)
-    for name in geoms:
-        spec.add_sensor(
-            name=f"gap_{name}",
-            type=mujoco.mjtSensor.mjSENS_GEOMDIST,
-            objtype=mujoco.mjtObj.mjOBJ_GEOM,
-            objname=name,
-            reftype=mujoco.mjtObj.mjOBJ_GEOM,
-            refname="table",
-            cutoff=GAP_CUTOFF_M,
-        )
+    geoms = add_gap_sensors(spec, world.model)
     fine = spec.compile()
     ref = world.model
     same = (
@@ -115,6 +105,24 @@ def _build(world: LandingWorld, substeps: int) -> CycleModels:
     coarse = copy.deepcopy(fine)
     coarse.opt.timestep = fine.opt.timestep * substeps
     return CycleModels(fine, coarse, substeps, ref.nsensordata)
+
+
+def add_gap_sensors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> list[str]:
+    """Add to spec (of model m) a distance sensor to the table (``GAP_CUTOFF_M`` range)
+    for each geom that can collide with it, after the model's own sensors -> their
+    geoms' names."""
+    geoms = _table_colliders(m)
+    for name in geoms:
+        spec.add_sensor(
+            name=f"gap_{name}",
+            type=mujoco.mjtSensor.mjSENS_GEOMDIST,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=name,
+            reftype=mujoco.mjtObj.mjOBJ_GEOM,
+            refname="table",
+            cutoff=GAP_CUTOFF_M,
+        )
+    return geoms
 
 
 def _table_colliders(m: mujoco.MjModel) -> list[str]:

@@ -106,6 +106,7 @@ class ReferenceWorld:
         """extra_mass_kg [kg], extra_inertia_diag (3,) [kg m^2]: welded at B's origin."""
         self.cfg = cfg
         inertia = np.asarray(extra_inertia_diag, dtype=float)
+        self._extra = (float(extra_mass_kg), inertia)
         self.model = mjcf.reference_model(cfg, extra_mass_kg, inertia)
         self.data = mujoco.MjData(self.model)
         self.ids = RobotIds.of(self.model, cfg)
@@ -114,6 +115,10 @@ class ReferenceWorld:
         self._h = self.model.opt.timestep
         self._wrench_ext_W = np.zeros(6)
         self._truth = TruthReader(self.model, self.data, self.ids)
+
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh spec of the world's model (:func:`app.model.mjcf.reference_spec`)."""
+        return mjcf.reference_spec(self.cfg, *self._extra)
 
     def reset(
         self,
