@@ -13,7 +13,9 @@ and reads each cycle's truth; the loop takes them in order (:meth:`ReferenceAhea
   up to the first cycle with a physics step that starts or ends less than
   :data:`~app.sim.cycle_rollout.CLEAR_GAP_M` from the table: no contact can be in the
   cycles kept, so their foot forces are zero, and their truths are derived from their
-  states as :class:`~app.sim.truth.TruthTape` does (the per-cycle truth, bit for bit).
+  states as :class:`~app.sim.truth.TruthTape` does (the per-cycle truth, bit for bit), by
+  the loop as it takes the run's first cycle: Python in the worker holds the GIL, and
+  the loop, which lets go of it in each numpy call, then waits for it (~0.4 s a run).
 - Near the table the worker steps the model itself and reads each cycle's truth after
   its steps, as the loop did (the contact forces are those of MuJoCo's last RK4 stage,
   which rollout does not hand out), until the robot is
@@ -26,6 +28,7 @@ reference world in the loop as before.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections import deque
 
@@ -90,7 +93,16 @@ class ReferenceAhead:
         """Cycles rolled out by mujoco.rollout so far."""
         self.stepped = 0
         """Cycles stepped one by one (near the table) so far."""
-        self._ready: deque[BodyTruth] = deque()
+        self._scratch = mujoco.MjData(self.model)
+        """The worker's data for gaps (its stepping data keeps its warm start)."""
+        self._ready: deque[list[BodyTruth] | np.ndarray] = deque()
+        """Runs of cycles handed out: truths (stepped), or end states (rolled; the loop
+        derives their truths, so that the worker's Python holds the GIL little)."""
+        self._queued = 0
+        """Cycles in _ready."""
+        self._taking: list[BodyTruth] = []
+        self._next = 0
+        """The run the loop takes its cycles from, and the next one's index."""
         self._cond = threading.Condition()
         self._stop = False
         self._error: BaseException | None = None
@@ -101,6 +113,9 @@ class ReferenceAhead:
 
     def next(self) -> BodyTruth:
         """The truth after the next control cycle (waits for the worker if it is behind)."""
+        if self._next < len(self._taking):
+            self._next += 1
+            return self._taking[self._next - 1]
         with self._cond:
             while not self._ready:
                 if self._stop:
@@ -108,9 +123,12 @@ class ReferenceAhead:
                 if self._error is not None:
                     raise EmulatorError(f"reference world: {self._error!r}") from self._error
                 self._cond.wait()
-            truth = self._ready.popleft()
+            run = self._ready.popleft()
+            self._queued -= len(run)
             self._cond.notify_all()
-            return truth
+        self._taking = run if isinstance(run, list) else self._truths(run)
+        self._next = 1
+        return self._taking[0]
 
     def close(self) -> None:
         """Stop the worker (its cycles not taken are dropped)."""
@@ -119,6 +137,18 @@ class ReferenceAhead:
             self._ready.clear()
             self._cond.notify_all()
         self._thread.join()
+        self._taking, self._next = [], 0
+
+    def _truths(self, states: np.ndarray) -> list[BodyTruth]:
+        """The truths at the ends of contact-free cycles (FULLPHYSICS states (n, k))."""
+        n = len(states)
+        tape = TruthTape(self.model, self.ids, n)
+        tape.qpos[:] = states[:, self._qpos]
+        tape.qvel[:] = states[:, self._qvel]
+        tape.n = n  # the foot forces stay zero: no contact in these cycles
+        t = tape.truth()
+        fields = [getattr(t, f.name) for f in dataclasses.fields(BodyTruth)]  # (n, ...) each
+        return [BodyTruth(*(f[i] for f in fields)) for i in range(n)]
 
     # ------------------------------------------------------------------ worker
 
@@ -135,14 +165,15 @@ class ReferenceAhead:
     def _room(self) -> bool:
         """Wait until the loop has taken enough; False once closed."""
         with self._cond:
-            while not self._stop and len(self._ready) >= AHEAD_CYCLES:
+            while not self._stop and self._queued >= AHEAD_CYCLES:
                 self._cond.wait()
             return not self._stop
 
-    def _put(self, truths: list[BodyTruth]) -> None:
+    def _put(self, run: list[BodyTruth] | np.ndarray) -> None:
         with self._cond:
             if not self._stop:
-                self._ready.extend(truths)
+                self._ready.append(run)
+                self._queued += len(run)
             self._cond.notify_all()
 
     def _roll(self) -> bool:
@@ -163,30 +194,9 @@ class ReferenceAhead:
             return False
         ends = st[sub - 1 :: sub][:kept]
         self._state = ends[-1].copy()
-        self._put(self._truths(ends))
+        self._put(ends)
         self.rolled += kept
         return kept == len(ok)
-
-    def _truths(self, states: np.ndarray) -> list[BodyTruth]:
-        """The truths at the ends of contact-free cycles (FULLPHYSICS states (n, k))."""
-        n = len(states)
-        tape = TruthTape(self.model, self.ids, n)
-        tape.qpos[:] = states[:, self._qpos]
-        tape.qvel[:] = states[:, self._qvel]
-        tape.n = n  # the foot forces stay zero: no contact in these cycles
-        t = tape.truth()
-        return [
-            BodyTruth(
-                t.p_B_W[i],
-                t.quat_W_B[i],
-                t.twist_B_W[i],
-                t.q_limbs_rad[i],
-                t.foot_force_W[i],
-                t.com_W[i],
-                t.vcom_W[i],
-            )  # fmt: skip
-            for i in range(n)
-        ]
 
     def _step(self) -> bool:
         """Step one cycle near the table and hand out its truth; whether the robot is
@@ -202,9 +212,8 @@ class ReferenceAhead:
         return gap >= RETURN_GAP_M
 
     def _gap_m(self, state: np.ndarray) -> float:
-        """Smallest gap between the robot and the table at state [m] (on a scratch data:
-        the worker's keeps its warm start)."""
-        scratch = mujoco.MjData(self.model)
+        """Smallest gap between the robot and the table at state [m]."""
+        scratch = self._scratch
         mujoco.mj_setState(self.model, scratch, state, STATE_SPEC)
         mujoco.mj_forward(self.model, scratch)  # the gap depends on positions only
         return float(scratch.sensordata[self._n_world :].min())
