@@ -95,7 +95,8 @@ class Session:
         reference_ahead: roll the reference world out ahead of the loop on a worker
         thread from the emulation's start (:mod:`app.sim.reference_ahead`: the same
         truths to the last bit, its physics off the loop's core), for free-running runs
-        with no push in their schedule; the paced engine steps it in its cycle."""
+        with no push in their schedule and no limb targets set on it after the start
+        (a plan's run sets them); the paced engine steps it in its cycle."""
         self.cfg = cfg
         self.dt = cfg.loop.dt
         self.recorder = recorder

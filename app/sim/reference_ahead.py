@@ -9,13 +9,14 @@ and reads each cycle's truth; the loop takes them in order (:meth:`ReferenceAhea
 
 - Clear of the table, chunks are rolled by ``mujoco.rollout`` (MuJoCo's C loop, which
   releases the GIL: on the second core, beside the loop) on a copy of the world's model
-  with distance sensors to the table (the dynamics unchanged; tests/sim). A chunk is kept
+  with distance sensors to the table (the same dynamics: tests/sim/test_reference_ahead.py).
+  A chunk is kept
   up to the first cycle with a physics step that starts or ends less than
   :data:`~app.sim.cycle_rollout.CLEAR_GAP_M` from the table: no contact can be in the
   cycles kept, so their foot forces are zero, and their truths are derived from their
   states as :class:`~app.sim.truth.TruthTape` does (the per-cycle truth, bit for bit), by
-  the loop as it takes the run's first cycle: Python in the worker holds the GIL, and
-  the loop, which lets go of it in each numpy call, then waits for it (~0.4 s a run).
+  the loop as it takes the run's first cycle (derived in the worker, they held the GIL
+  that the loop lets go of in each numpy call: it waited ~0.2-0.4 s a run for it).
 - Near the table the worker steps the model itself and reads each cycle's truth after
   its steps, as the loop did (the contact forces are those of MuJoCo's last RK4 stage,
   which rollout does not hand out), until the robot is
