@@ -9,9 +9,9 @@ and reads each cycle's truth; the loop takes them in order (:meth:`ReferenceAhea
 
 - Clear of the table, chunks are rolled by ``mujoco.rollout`` (MuJoCo's C loop, which
   releases the GIL: on the second core, beside the loop) on a copy of the world's model
-  with distance sensors to the table (the same dynamics: tests/sim/test_reference_ahead.py).
-  A chunk is kept
-  up to the first cycle with a physics step that starts or ends less than
+  with distance sensors to the table (the same dynamics:
+  tests/sim/test_reference_ahead.py). A chunk is kept up to the first cycle with a
+  physics step that starts or ends less than
   :data:`~app.sim.cycle_rollout.CLEAR_GAP_M` from the table: no contact can be in the
   cycles kept, so their foot forces are zero, and their truths are derived from their
   states as :class:`~app.sim.truth.TruthTape` does (the per-cycle truth, bit for bit), by
