@@ -124,17 +124,7 @@ def cycle_models(world: LandingWorld, substeps: int, surface: Surface | None = N
 
 def _build(world: LandingWorld, substeps: int) -> CycleModels:
     spec = world.spec()
-    geoms = _table_colliders(world.model)
-    for name in geoms:
-        spec.add_sensor(
-            name=f"gap_{name}",
-            type=mujoco.mjtSensor.mjSENS_GEOMDIST,
-            objtype=mujoco.mjtObj.mjOBJ_GEOM,
-            objname=name,
-            reftype=mujoco.mjtObj.mjOBJ_GEOM,
-            refname="table",
-            cutoff=GAP_CUTOFF_M,
-        )
+    geoms = add_gap_sensors(spec, world.model)
     fine = spec.compile()
     ref = world.model
     same = (
@@ -151,6 +141,24 @@ def _build(world: LandingWorld, substeps: int) -> CycleModels:
     s_top = np.abs(np.roots([top.top_mass_kg, top.damping_Ns_m, top.stiffness_N_m])).max()
     ok = substeps > 1 and s_top * coarse.opt.timestep <= RK4_STABLE_HS
     return CycleModels(fine, coarse, substeps, ref.nsensordata, bool(ok))
+
+
+def add_gap_sensors(spec: mujoco.MjSpec, m: mujoco.MjModel) -> list[str]:
+    """Add to spec (of model m) a distance sensor to the table (``GAP_CUTOFF_M`` range)
+    for each geom that can collide with it, after the model's own sensors -> their
+    geoms' names."""
+    geoms = _table_colliders(m)
+    for name in geoms:
+        spec.add_sensor(
+            name=f"gap_{name}",
+            type=mujoco.mjtSensor.mjSENS_GEOMDIST,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=name,
+            reftype=mujoco.mjtObj.mjOBJ_GEOM,
+            refname="table",
+            cutoff=GAP_CUTOFF_M,
+        )
+    return geoms
 
 
 def _table_colliders(m: mujoco.MjModel) -> list[str]:

@@ -5,7 +5,8 @@ sensor: B is on a free joint, gravity is ``controller.gravity.g_m_s2``. An extra
 at B's origin stands for the emulator's virtual mass (the caller picks it: virtual mass minus
 the robot's own, :func:`app.model.emulated.emulated_body`); a negative one is taken off the
 robot's base, so the world's robot has the virtual mass m itself.
-:func:`app.sim.truth.read_body_truth` is shared with the testbed.
+:func:`app.sim.truth.read_body_truth` (:class:`~app.sim.truth.TruthReader`) is shared
+with the testbed.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from app.errors import EmulatorError
 from app.maths.rotations import quat_to_matrix
 from app.model import mjcf
 from app.model.astro import payload_properties
-from app.sim.truth import read_body_truth
+from app.sim.truth import TruthReader
 from app.types.telemetry import BodyTruth
 
 EXTRA_MASS_TOL_KG = 1e-9
@@ -105,6 +106,7 @@ class ReferenceWorld:
         """extra_mass_kg [kg], extra_inertia_diag (3,) [kg m^2]: welded at B's origin."""
         self.cfg = cfg
         inertia = np.asarray(extra_inertia_diag, dtype=float)
+        self._extra = (float(extra_mass_kg), inertia)
         self.model = mjcf.reference_model(cfg, extra_mass_kg, inertia)
         self.data = mujoco.MjData(self.model)
         self.ids = RobotIds.of(self.model, cfg)
@@ -112,6 +114,11 @@ class ReferenceWorld:
         self._free_dof = self.model.jnt_dofadr[self.model.joint("astro_free").id]
         self._h = self.model.opt.timestep
         self._wrench_ext_W = np.zeros(6)
+        self._truth = TruthReader(self.model, self.data, self.ids)
+
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh spec of the world's model (:func:`app.model.mjcf.reference_spec`)."""
+        return mjcf.reference_spec(self.cfg, *self._extra)
 
     def reset(
         self,
@@ -165,4 +172,4 @@ class ReferenceWorld:
 
     def truth(self) -> BodyTruth:
         """Ground truth of the free-floating robot."""
-        return read_body_truth(self.model, self.data, self.ids)
+        return self._truth.read()
