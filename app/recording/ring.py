@@ -200,7 +200,7 @@ class RowLayout:
     has_reference: bool
     extra_keys: tuple[str, ...]
 
-    @property
+    @cached_property
     def length(self) -> int:
         """Slots of a body (seq, layout id, row)."""
         n = sum(math.prod(s) for s in self.shapes)
