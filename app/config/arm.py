@@ -154,6 +154,25 @@ class ArmConfig(_Model):
 # --------------------------------------------------------------------------- sensor
 
 
+class AccelerometerConfig(_Model):
+    """An accelerometer on the payload at B, its axes S's, sampled by the F/T sensor's
+    electronics with each wrench (same clock, same delay: an F/T sensor with a built-in
+    accelerometer, or one on the sensor's data acquisition). It gives the inertial
+    compensation of a virtual mass lighter than the robot the payload's acceleration of
+    the wrench's own instant (app.control.mass_stability). The preset's ATI Gamma has none;
+    only the simulated testbed models one."""
+
+    enabled: bool = False
+    """False: no accelerometer; B's acceleration comes from the encoders."""
+    noise_std_m_s2: Annotated[float, Field(ge=0.0, le=10.0)] = 0.005
+    """Standard deviation of the reading's noise per axis [m/s^2] (assumption: a low-noise
+    MEMS accelerometer, ~25 ug/sqrt(Hz) over a ~500 Hz anti-alias band)."""
+    resolution_m_s2: Annotated[float, Field(ge=1e-9, le=1.0)] = 0.001
+    """Quantum of the reading [m/s^2] (assumption)."""
+    range_m_s2: Annotated[float, Field(ge=1.0, le=1000.0)] = 78.5
+    """Measurement range +/- per axis [m/s^2] (assumption: 8 g)."""
+
+
 class SensorConfig(_Model):
     model: Annotated[str, Field(max_length=200)] = "ATI Gamma SI-32-2.5"
     range: Annotated[
@@ -181,6 +200,8 @@ class SensorConfig(_Model):
     bias_S: Vec6 = [0.0] * 6
     """Offset the SIMULATED sensor adds to every sample [N, N m] (real sensors drift; tare
     and `mgemu calibrate` remove it)."""
+    accelerometer: AccelerometerConfig = AccelerometerConfig()
+    """Accelerometer at B sampled with the wrench (off: the ATI Gamma has none)."""
 
     @model_validator(mode="after")
     def _within_range(self) -> SensorConfig:

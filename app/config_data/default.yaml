@@ -55,6 +55,11 @@ sensor:                       # ATI Gamma SI-32-2.5 (all values: check)
   height_m: 0.0333
   seed: 0
   bias_S: [0.8, -0.5, 2.0, 0.02, -0.03, 0.01]   # simulated offset, removed by tare (assumption)
+  accelerometer:              # at B, S's axes, sampled with each wrench (the ATI has none)
+    enabled: false            # true (simulation only): B's acceleration in each sample
+    noise_std_m_s2: 0.005     # per axis (assumption: low-noise MEMS, ~25 ug/sqrt(Hz), 500 Hz)
+    resolution_m_s2: 0.001    # (assumption)
+    range_m_s2: 78.5          # +/- per axis (assumption: 8 g)
 
 robot:                        # ASTRO: mass and geometry are not published (assumption)
   name: ASTRO

@@ -288,6 +288,7 @@ class ForcePredictor:
         noise_floor_N: float = 0.0,
         noise_window_s: float = NOISE_WINDOW_S,
         compiled: bool = False,
+        no_pull: bool = False,
     ) -> None:
         """dt: control period [s]. payload_mass_kg: real mass below the sensor [kg].
         sensor_delay_steps: age of a wrench sample when it arrives [cycles] (>= 0).
@@ -313,7 +314,9 @@ class ForcePredictor:
         sample: the gate of the sample alone). compiled: step with
         :func:`app.control.kernels.force_predictor_step` (the same maths on ring buffers,
         compiled) instead of the reference below (:meth:`sensed` then stays the
-        reference's, unused by the step)."""
+        reference's, unused by the step). no_pull: a predicted force of the opposite sign
+        to the contact force it was predicted from is 0 (the extrapolation past lift-off
+        of a body lighter than the payload, :class:`~app.control.virtual_body.AdmittanceInput`)."""
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if not (noise_window_s >= dt and math.isfinite(noise_window_s)):
@@ -329,6 +332,7 @@ class ForcePredictor:
         self.window = int(window)
         self.contact_threshold_N = float(contact_threshold_N)
         self.noise_floor_N = float(noise_floor_N)
+        self.no_pull = bool(no_pull)
         self.accel_age_steps = accel_age_steps
         age = 0 if accel_age_steps is None else int(accel_age_steps)
         self.pairing_steps = max(self.delay_steps, age)
@@ -375,6 +379,7 @@ class ForcePredictor:
             par[kernels.FP_INV_DT] = 1.0 / self.dt
             par[kernels.FP_DELAY] = self.delay_steps
             par[kernels.FP_AGE] = age
+            par[kernels.FP_NO_PULL] = float(self.no_pull)
             self._no_accel = np.zeros(3)
 
     @property
@@ -505,4 +510,6 @@ class ForcePredictor:
         )
         self._k = k
         out = [fc[i] - k[i] * (float(p_target_W[i]) - xo[i]) for i in range(3)]
+        if self.no_pull:  # a contact never pulls
+            out = [0.0 if out[i] * fc[i] < 0.0 else out[i] for i in range(3)]
         return np.array((out[0], out[1], out[2], f[3], f[4], f[5]))

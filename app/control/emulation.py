@@ -111,9 +111,10 @@ def tip_estimator_from_config(
     """B's acceleration in W at the F/T sample's age for the force predictor (None in other
     modes): the same smoother over B's measured position, so the acceleration is the
     position's own second derivative (J qdd alone misses J' qd, ~v^2 / 0.5 m: 0.03 m/s^2 at
-    0.13 m/s, a steady 0.15 N on the payload's inertial force). compiled: as
-    :func:`joint_estimator_from_config`."""
-    if cfg.controller.delay_compensation.mode != "predictor":
+    0.13 m/s, a steady 0.15 N on the payload's inertial force). None too with the sensor's
+    built-in accelerometer (``sensor.accelerometer``), which gives it in each wrench sample.
+    compiled: as :func:`joint_estimator_from_config`."""
+    if cfg.controller.delay_compensation.mode != "predictor" or cfg.sensor.accelerometer.enabled:
         return None
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
     return JointAccelerationSmoother(
@@ -162,6 +163,8 @@ class EmulationController:
         None otherwise)."""
         self.tip_estimator = tip_estimator_from_config(cfg, compiled)
         """B's acceleration in W at the F/T sample's age for the force predictor."""
+        self.accelerometer = cfg.sensor.accelerometer.enabled
+        """B's acceleration from the F/T sample's accelerometer (``sensor.accelerometer``)."""
         self._stages = CompiledStages(self.kin, self.mount, self.tracker) if compiled else None
         self._last_seq = -1
         self._age = 0
@@ -320,11 +323,16 @@ class EmulationController:
         poses: ArmPoses,
         qdd: np.ndarray | None,
         J_B_W: np.ndarray | None = None,
+        accel_S: np.ndarray | None = None,
     ) -> ArmMeasurement:
-        """The arm's measurement for the virtual stage (B's smoothed acceleration added;
+        """The arm's measurement for the virtual stage (B's acceleration added: the F/T
+        sample's accelerometer reading accel_S [m/s^2] in S, else the encoder smoother's;
         frames None: J_B_W, B's Jacobian, computed by the compiled front end)."""
-        est = self.tip_estimator
-        a_tip = est.update(poses.p_W_B, arm.sample_time_s) if est is not None else None
+        if accel_S is not None and self.accelerometer:
+            a_tip: np.ndarray | None = poses.T_W_S.R @ accel_S + G_W  # specific force + g
+        else:
+            est = self.tip_estimator
+            a_tip = est.update(poses.p_W_B, arm.sample_time_s) if est is not None else None
         return ArmMeasurement(frames, poses, arm.qd_rad_s, qdd, a_tip, J_B_W)
 
     def update(
@@ -353,7 +361,8 @@ class EmulationController:
             front = stages.front(arm.q_rad, raw, self.payload)
             poses: ArmPoses = front
             w_B = front.wrench_B_W
-            meas = self._measurement(arm, None, poses, qdd, front.J_B_W)
+            accel_S = wrench.accel_S if wrench is not None else None
+            meas = self._measurement(arm, None, poses, qdd, front.J_B_W, accel_S)
             virtual = self.virtual.step(w_B, meas, observe)
             tracking = stages.track(arm.q_rad, front, virtual)
             quat_W_B = front.quat_W_B
@@ -361,7 +370,9 @@ class EmulationController:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-            virtual = self.virtual.step(w_B, self._measurement(arm, frames, poses, qdd), observe)
+            accel_S = wrench.accel_S if wrench is not None else None
+            meas = self._measurement(arm, frames, poses, qdd, None, accel_S)
+            virtual = self.virtual.step(w_B, meas, observe)
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)
             quat_W_B = poses.T_W_B.quat()
         ok = self._check_safety(t_s, arm, wrench, raw, health, poses.p_W_F, tracking)

@@ -746,10 +746,12 @@ FP_EPS = 4
 FP_INV_DT = 5
 FP_DELAY = 6
 FP_AGE = 7
+FP_NO_PULL = 8
 """force_predictor_step parameters: payload mass [kg], contact threshold [N], noise floor
 [N], force gain (0: the contact-force estimate is regressed), eps [m^2], 1/dt [1/s],
-sensor delay and acceleration age [cycles] (the pairing age is the history's length - 1)."""
-FP_PARAMS = 8
+sensor delay and acceleration age [cycles] (the pairing age is the history's length - 1),
+no pull (1: a prediction of the opposite sign to the contact force is 0)."""
+FP_PARAMS = 9
 
 
 @njit(cache=True, error_model="numpy")
@@ -854,6 +856,8 @@ def force_predictor_step(
             k *= 1.0 if gain == 0.0 else gain
         state[FP_K + i] = k
         out[i] = fc - k * (p_target_W[i] - xo)
+        if par[FP_NO_PULL] != 0.0 and out[i] * fc < 0.0:  # a contact never pulls
+            out[i] = 0.0
 
 
 # ---------------------------------------------------------------------- safety

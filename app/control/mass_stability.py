@@ -18,6 +18,12 @@ circle, with the residual :math:`Q` of the compensation scheme:
   velocity-estimate lag :math:`F_e`) against the one the sensor saw; with the encoders on
   the measured velocity is the difference of angle samples, :math:`(z-1)/(z\,dt)\,x_{arm}`,
   not the servo's instantaneous one;
+- ``accelerometer`` (``compensation.inertial`` with ``sensor.accelerometer``): the F/T
+  sample carries the payload's acceleration over the same sensor period, so what it removes
+  is the inertial force the sample holds, :math:`Q = z^{-D}P - z^{-D}P = 0`: no free-flight
+  bound and no contact bound (its noise, 0.02 m/s^2 per axis assumed, is 0.09 N of force
+  on astro_landing; the reference world's floor on m still applies). Measured: see the
+  README's virtual-mass sweep.
 - ``smoothed`` (``compensation.inertial`` with the ``predictor``): the predictor holds the
   sample until it is as old as the encoder smoother's acceleration and removes the payload's
   inertial force with it, so :math:`Q = z^{-h} P - S\,P_x`, with :math:`S` the smoother
@@ -101,7 +107,7 @@ from app.control.joint_estimator import (
 from app.errors import ConfigError, ControllerError
 from app.model.servo import servo_natural_frequency
 
-Scheme = Literal["none", "virtual", "measured", "smoothed"]
+Scheme = Literal["none", "virtual", "measured", "smoothed", "accelerometer"]
 Poly = np.ndarray
 """Polynomial coefficients in z, highest power first."""
 RATIO_GRID = np.geomspace(1e-3, 1e2, 161)
@@ -162,7 +168,9 @@ class LoopModel:
         comp = cfg.controller.compensation
         D = int(round(cfg.sensor.delay_s / dt))
         scheme: Scheme = "none"
-        if comp.inertial:  # with the predictor, its pairing acceleration is what cancels
+        if comp.inertial and cfg.sensor.accelerometer.enabled:
+            scheme = "accelerometer"
+        elif comp.inertial:  # with the predictor, its pairing acceleration is what cancels
             predictor = cfg.controller.delay_compensation.mode == "predictor"
             scheme = "smoothed" if predictor else "measured"
         return LoopModel(
@@ -284,6 +292,8 @@ def residual(model: LoopModel) -> tuple[Poly, Poly]:
     sensed = _mul(_delay(D), P)
     if model.scheme == "none":
         return sensed
+    if model.scheme == "accelerometer":  # the sample's own mean acceleration: nothing left
+        return np.array([0.0]), np.array([1.0])
     if model.scheme == "virtual":
         minus_prev = (np.array([-1.0]), _zpow(1))
         return _add(sensed, minus_prev)
@@ -381,6 +391,7 @@ class MassBound:
             "virtual": "with the virtual body's acceleration added back",
             "measured": "with the measured acceleration added back",
             "smoothed": "with the encoder smoother's acceleration added back",
+            "accelerometer": "with the sensor's accelerometer added back",
         }[mdl.scheme]
         return (
             f"controller.m[{axis}] = {m_kg:g} kg is unstable: the loop needs m > "

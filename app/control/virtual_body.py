@@ -169,16 +169,20 @@ class AdmittanceInput:
             self.dt, m, self.delay_steps, dc.threshold_J, compiled=compiled
         )
         """Passivity observer (always) and controller (when compensate_delay)."""
+        sensor_delay_steps = int(round(cfg.sensor.delay_s / self.dt))
+        body_mass_kg = emulated_body(cfg).mass_kg
         self.predictor = (
             ForcePredictor(
                 self.dt,
                 payload.mass_kg,
-                int(round(cfg.sensor.delay_s / self.dt)),
+                sensor_delay_steps,
                 dc.window_cycles,
-                accel_age_steps=smoother_half_width(int(round(cfg.sensor.delay_s / self.dt))),
-                body_mass_kg=emulated_body(cfg).mass_kg,
+                accel_age_steps=tip_acceleration_age_steps(cfg),
+                # the accelerometer's F_c = F_m + m_p a is as clean as F_m: regressed itself
+                body_mass_kg=None if cfg.sensor.accelerometer.enabled else body_mass_kg,
                 noise_floor_N=predictor_noise_floor_N(cfg),
                 compiled=compiled,
+                no_pull=body_mass_kg < payload.mass_kg,
             )
             if dc.mode == "predictor"
             else None
@@ -289,6 +293,16 @@ def predictor_accel_W(J_B_W: np.ndarray, arm: ArmMeasurement) -> np.ndarray | No
     if arm.a_tip_W is not None:
         accel[:3] = arm.a_tip_W
     return accel
+
+
+def tip_acceleration_age_steps(cfg: Config) -> int:
+    """Age of B's acceleration the force predictor pairs with a wrench sample [cycles]: the
+    sample's own, D, from the sensor's built-in accelerometer (``sensor.accelerometer``),
+    else the encoder smoother's half-width h = max(D, 5)."""
+    delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
+    if cfg.sensor.accelerometer.enabled:
+        return delay_steps
+    return smoother_half_width(delay_steps)
 
 
 def checked_mass_bound(cfg: Config, payload_mass_kg: float) -> MassBound:

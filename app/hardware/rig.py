@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from app.config import G_EARTH, Config
-from app.errors import HardwareError
+from app.errors import ConfigError, HardwareError
 from app.hardware.arm_bridge import MISSED_CYCLES_TO_BRAKE, ArmBridge
 from app.hardware.fake_arm import FakeArm
 from app.hardware.fake_netft import FakeNetFT
@@ -57,6 +57,11 @@ class HardwareRig:
     @classmethod
     def from_config(cls, cfg: Config) -> HardwareRig:
         """Drivers for the ``hardware`` config section (nothing is opened yet)."""
+        if cfg.sensor.accelerometer.enabled:
+            raise ConfigError(
+                "sensor.accelerometer.enabled = true: the Net F/T driver reads no "
+                "accelerometer (only the simulated testbed has one); set it false"
+            )
         clock = _rig_clock()
         return cls(
             NetFTDriver.from_config(cfg.hardware.netft, clock),

@@ -37,7 +37,7 @@ from app.model.start_pose import default_start
 from app.sim.arm_interface import ArmInterface
 from app.sim.limb_gravity import LimbGravityCompensation
 from app.sim.reference import RobotIds, apply_wrench_at_origin
-from app.sim.sensor_model import SensorModel
+from app.sim.sensor_model import STATUS_AXIS_SHIFT, STATUS_SATURATED, SensorModel
 from app.sim.truth import read_body_truth
 from app.types.rig import ArmState, DriverHealth, RigTruth, WrenchSample
 
@@ -144,19 +144,30 @@ class SimSensor:
         """true_wrench_S: the rig's true wrench (6,) [N, N m], updated in place each cycle."""
         self._rig = rig
         self._true_S = true_wrench_S
-        self.model = SensorModel(rig.cfg.sensor, rig.dt)
         self.sample: WrenchSample | None = None
-        self._seq = 0
+        self.reset()
 
     def reset(self) -> None:
-        self.model = SensorModel(self._rig.cfg.sensor, self._rig.dt)
+        cfg = self._rig.cfg.sensor
+        self.model = SensorModel(cfg, self._rig.dt)
+        self.accel_model = (
+            SensorModel.accelerometer(cfg, self._rig.dt) if cfg.accelerometer.enabled else None
+        )
+        """The accelerometer's electronics, sampled with the wrench (None: there is none)."""
         self.sample, self._seq = None, 0
 
     def acquire(self, t_s: float) -> None:
-        """Take one sample of the current true wrench through the sensor model, at the
-        rig's time t_s [s]."""
+        """Take one sample of the current true wrench (and acceleration) through the sensor
+        model, at the rig's time t_s [s]."""
         wrench_S, status = self.model.measure(self._true_S)
-        self.sample = WrenchSample(t_s, wrench_S, self._seq, status)
+        accel_S = None
+        if self.accel_model is not None:
+            accel_S, accel_status = self.accel_model.measure(self._rig.true_accel_S)
+            if accel_status:  # saturated: the device's status word says so, bits 14-16
+                status |= STATUS_SATURATED | (accel_status >> STATUS_AXIS_SHIFT) << (
+                    STATUS_AXIS_SHIFT + 6
+                )
+        self.sample = WrenchSample(t_s, wrench_S, self._seq, status, accel_S)
         self._seq += 1
 
     def read(self) -> WrenchSample | None:
@@ -212,6 +223,16 @@ class SimRig:
         """The F/T readings of each physics step of a control cycle."""
         self._mean_sign = -1.0 / self.substeps
         """Their mean, sign flipped (true_wrench_S)."""
+        self.true_accel_S = np.zeros(3)
+        """The accelerometer's true reading (``sensor.accelerometer``: at B, S's axes, with
+        the wrench's sample): B's mean acceleration over the last control cycle minus
+        gravity [m/s^2] (zeros without one)."""
+        self._accelerometer = cfg.sensor.accelerometer.enabled
+        self._site_S = m.site("ft_site").id
+        self._g_W = np.array(m.opt.gravity)
+        self._v_B_W = np.zeros(3)
+        """B's linear velocity at the end of the last cycle, in W [m/s]."""
+        self._vel6 = np.zeros(6)
         _scaled_sum(self._ft_steps, 1.0, np.zeros(6))  # compiled (or loaded) before a cycle
         self._base = self.ids.base_body
         self._ik = DifferentialIK.from_config(cfg.arm)
@@ -267,6 +288,8 @@ class SimRig:
                 mujoco.mj_step(m, d)
                 steps[k] = ft
             _scaled_sum(steps, self._mean_sign, self._wrench_S)
+            if self._accelerometer:
+                self._accelerate()
             self.cycle += 1
             t_s = float(d.time)
             arm.sample(t_s)
@@ -281,6 +304,26 @@ class SimRig:
                 "stiffness, servo bandwidth and physics_substeps."
             )
         return float(d.time)
+
+    def _base_velocity_W(self) -> np.ndarray:
+        """(3,) B's linear velocity now, in W [m/s] (a kinematics pass of the state now:
+        mj_step leaves MuJoCo's at its last step's start)."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, self._base, self._vel6, 0)
+        return self._vel6[3:].copy()
+
+    def _accelerate(self) -> None:
+        """The accelerometer's true reading of the cycle just run: B's mean acceleration
+        over it (its velocity's change over dt: what an anti-aliased accelerometer sample
+        holds) minus gravity, in S's axes [m/s^2]."""
+        v = self._base_velocity_W()
+        a_W = (v - self._v_B_W) / self.dt
+        self._v_B_W = v
+        R_W_S = self.data.site_xmat[self._site_S].reshape(3, 3)
+        self.true_accel_S[:] = R_W_S.T @ (a_W - self._g_W)
 
     def _cycles_in(self, dt_s: float) -> int:
         """The whole control cycles dt_s [s] spans (EmulatorError when it is not whole)."""
@@ -361,6 +404,10 @@ class SimRig:
         self._settle_limbs()
         self._preload_servo()
         np.negative(self._ft, out=self._wrench_S)  # still: every step reads this
+        if self._accelerometer:  # still too: the reading is -g, in S
+            self._v_B_W = self._base_velocity_W()
+            R_W_S = d.site_xmat[self._site_S].reshape(3, 3)
+            self.true_accel_S[:] = -(R_W_S.T @ self._g_W)
         self._wrench_ext_W = np.zeros(6)
         self._push = False
         self.arm.clear()

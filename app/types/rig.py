@@ -28,6 +28,10 @@ class WrenchSample(NamedTuple):
     """Sequence number of the record (gaps = lost records)."""
     status: int = 0
     """Device status word; 0 is healthy."""
+    accel_S: np.ndarray | None = None
+    """(3,) the accelerometer at B sampled with this wrench, in S's axes [m/s^2]: B's
+    acceleration minus gravity (at rest it reads g upwards); None: there is none
+    (``sensor.accelerometer``)."""
 
 
 class ArmState(NamedTuple):

@@ -106,6 +106,28 @@ def test_predictor_recovers_the_undelayed_spring_force() -> None:
     assert out[2] == pytest.approx(truth[-1], rel=1e-3)
 
 
+@pytest.mark.parametrize("compiled", [False, True])
+def test_no_pull_predictor_never_predicts_a_pull(compiled: bool) -> None:
+    """Leaving a spring, the delayed sample still pushes while the extrapolation has passed
+    lift-off: the prediction crosses zero (a pull). With no_pull (a body lighter than the
+    payload, where a pull is a large acceleration) it is 0 there, and unchanged before."""
+    k_wall, v, d0 = 3000.0, 0.1, 4e-3  # leaving: penetration d0 - v t, gone after 40 ms
+    x = lambda t: -d0 + v * t  # noqa: E731
+    force = lambda t: k_wall * max(d0 - v * t, 0.0)  # noqa: E731
+    n = 45  # 5 ms past lift-off; the sample of 10 cycles ago still pushes 1.5 N
+    plain, _ = _predictor_run(ForcePredictor(1e-3, 0.0, 10, compiled=compiled), force, x, n)
+    clipped, _ = _predictor_run(
+        ForcePredictor(1e-3, 0.0, 10, compiled=compiled, no_pull=True), force, x, n
+    )
+    assert force((n - 1 - 10) * 1e-3) > 1.0 and plain[2] < -1.0  # a pull of > 1 N
+    assert clipped[2] == 0.0
+    early, _ = _predictor_run(ForcePredictor(1e-3, 0.0, 10, compiled=compiled), force, x, 30)
+    early_np, _ = _predictor_run(
+        ForcePredictor(1e-3, 0.0, 10, compiled=compiled, no_pull=True), force, x, 30
+    )
+    assert early_np[2] == early[2] > 0.0  # before lift-off: the same prediction
+
+
 def test_predictor_removes_the_payload_inertia_of_the_sample_instant() -> None:
     """A payload accelerating in free flight: the sensor reads -m_p a of D cycles ago, the
     acceleration signal is h > D cycles old; paired at h, the output (the contact force) is

@@ -428,8 +428,9 @@ def test_passivity_step_matches_reference(seed, delay, threshold, cap):
     window=st.integers(2, 6),
     body=st.sampled_from([None, 1.5, 14.6]),
     noise_cycles=st.sampled_from([1, 3, 10]),
+    no_pull=st.booleans(),
 )
-def test_force_predictor_matches_reference(seed, delay, age, window, body, noise_cycles):
+def test_force_predictor_matches_reference(seed, delay, age, window, body, noise_cycles, no_pull):
     """The force predictor compiled follows the reference step for step: the predicted
     wrench and the stiffness estimate to 1e-12, over random sequences of wrenches (free
     flight within and just above the noise floor, contact onsets through the contact
@@ -438,7 +439,7 @@ def test_force_predictor_matches_reference(seed, delay, age, window, body, noise
     rng = np.random.default_rng(seed)
     dt, floor, th = 1e-3, 0.075, 0.5
     ref, fast = (
-        ForcePredictor(dt, 1.1, delay, window, th, age, body, floor, noise_cycles * dt, compiled=c)
+        ForcePredictor(dt, 1.1, delay, window, th, age, body, floor, noise_cycles * dt, c, no_pull)
         for c in (False, True)
     )
     x, v, k_true = rng.normal(0.0, 0.1, 3), rng.normal(0.0, 0.05, 3), rng.uniform(0, 4e4, 3)
