@@ -112,7 +112,7 @@ def tip_estimator_from_config(
     modes): the same smoother over B's measured position, so the acceleration is the
     position's own second derivative (J qdd alone misses J' qd, ~v^2 / 0.5 m: 0.03 m/s^2 at
     0.13 m/s, a steady 0.15 N on the payload's inertial force). None too with the sensor's
-    built-in accelerometer (``sensor.accelerometer``), which gives it in each wrench sample.
+    accelerometer sampled with each wrench (``sensor.accelerometer``), which gives it there.
     compiled: as :func:`joint_estimator_from_config`."""
     if cfg.controller.delay_compensation.mode != "predictor" or cfg.sensor.accelerometer.enabled:
         return None
@@ -356,12 +356,12 @@ class EmulationController:
             if self.estimator is not None
             else None
         )
+        accel_S = wrench.accel_S if wrench is not None else None
         stages = self._stages
         if stages is not None:
             front = stages.front(arm.q_rad, raw, self.payload)
             poses: ArmPoses = front
             w_B = front.wrench_B_W
-            accel_S = wrench.accel_S if wrench is not None else None
             meas = self._measurement(arm, None, poses, qdd, front.J_B_W, accel_S)
             virtual = self.virtual.step(w_B, meas, observe)
             tracking = stages.track(arm.q_rad, front, virtual)
@@ -370,7 +370,6 @@ class EmulationController:
             frames = self.kin.chain(arm.q_rad)
             poses = self.mount.poses(frames.T_W_F)
             w_B = contact_wrench_B_W(raw, poses.T_W_S, poses.T_W_B, self.payload)
-            accel_S = wrench.accel_S if wrench is not None else None
             meas = self._measurement(arm, frames, poses, qdd, None, accel_S)
             virtual = self.virtual.step(w_B, meas, observe)
             tracking = self.tracker.track(arm.q_rad, frames, virtual, poses.T_W_B)

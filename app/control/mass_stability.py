@@ -21,7 +21,7 @@ circle, with the residual :math:`Q` of the compensation scheme:
 - ``accelerometer`` (``compensation.inertial`` with ``sensor.accelerometer``): the F/T
   sample carries the payload's acceleration over the same sensor period, so what it removes
   is the inertial force the sample holds, :math:`Q = z^{-D}P - z^{-D}P = 0`: no free-flight
-  bound and no contact bound (its noise, 0.02 m/s^2 per axis assumed, is 0.09 N of force
+  bound and no contact bound (its noise, 0.005 m/s^2 per axis assumed, is 0.023 N of force
   on astro_landing; the reference world's floor on m still applies). Measured: see the
   README's virtual-mass sweep.
 - ``smoothed`` (``compensation.inertial`` with the ``predictor``): the predictor holds the

@@ -297,7 +297,7 @@ def predictor_accel_W(J_B_W: np.ndarray, arm: ArmMeasurement) -> np.ndarray | No
 
 def tip_acceleration_age_steps(cfg: Config) -> int:
     """Age of B's acceleration the force predictor pairs with a wrench sample [cycles]: the
-    sample's own, D, from the sensor's built-in accelerometer (``sensor.accelerometer``),
+    sample's own, D, from the accelerometer sampled with it (``sensor.accelerometer``),
     else the encoder smoother's half-width h = max(D, 5)."""
     delay_steps = int(round(cfg.sensor.delay_s / cfg.loop.dt))
     if cfg.sensor.accelerometer.enabled:

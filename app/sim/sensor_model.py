@@ -51,7 +51,7 @@ class SensorModel:
 
     @classmethod
     def accelerometer(cls, sensor_cfg: SensorConfig, dt: float) -> SensorModel:
-        """The same electronics for the sensor's built-in accelerometer (3 axes, the
+        """The same electronics for the accelerometer sampled with the wrench (3 axes, the
         wrench's delay, ``sensor.accelerometer``'s noise, quantum and range, no bias; its
         noise stream seeded by ``sensor.seed + 1``)."""
         acc = sensor_cfg.accelerometer
